@@ -1,0 +1,30 @@
+"""crowdrise: GPU-parallel crowds of physically simulated humanoids that fall and get back up.
+
+Implements Ben Kenwright's *Real-Time Character Rise Motions* for many characters at once on Warp and newton.
+"""
+
+from .builder import CrowdBuilder
+from .config import DetectionConfig, DriveConfig, PhysicsConfig
+from .humanoid import BODY_NAMES, DOF_NAMES, Morphology, character_layout
+from .model import METRIC_NAMES, CrowdControl, CrowdModel, CrowdState, EventKind, RisePhase
+from .simulator import CrowdSimulator
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BODY_NAMES",
+    "DOF_NAMES",
+    "METRIC_NAMES",
+    "CrowdBuilder",
+    "CrowdControl",
+    "CrowdModel",
+    "CrowdSimulator",
+    "CrowdState",
+    "DetectionConfig",
+    "DriveConfig",
+    "EventKind",
+    "Morphology",
+    "PhysicsConfig",
+    "RisePhase",
+    "character_layout",
+]

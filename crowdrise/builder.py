@@ -1,0 +1,329 @@
+"""Builds a :class:`~crowdrise.model.CrowdModel`: characters, layouts, perturbation events, ground."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import newton
+import numpy as np
+import warp as wp
+
+from .character import ContactMaterial, add_character_articulation
+from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig
+from .humanoid import Morphology, character_layout
+from .model import CrowdModel, EventKind, RisePhase
+
+__all__ = ["CharacterSpec", "CrowdBuilder", "Event"]
+
+
+@dataclass(frozen=True)
+class CharacterSpec:
+    """Placement of one character."""
+
+    morphology: Morphology
+    position: tuple[float, float]
+    """Ground position of the pelvis [m]."""
+    heading: float
+    """Facing direction, radians about +Z from +X."""
+    drop_height: float | None
+    """None: start standing. Otherwise drop the character from this pelvis height [m] in a random
+    orientation and pose, so it lands in a random fallen configuration."""
+    seed: int
+    """Seed of the random drop pose."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """A user-specified perturbation (host copy)."""
+
+    kind: EventKind
+    time: float
+    duration: float
+    character: int = -1
+    body: int = 0
+    vector: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    magnitude: float = 0.0
+    radius: float = 0.0
+
+
+class CrowdBuilder:
+    """Collects characters and events, then :meth:`finalize` builds the immutable :class:`CrowdModel`.
+
+    Example::
+
+        builder = crowdrise.CrowdBuilder()
+        builder.add_character_grid(16, spacing=1.5)
+        builder.add_blast(center=(0, 0, 0.5), time=0.5, magnitude=60.0, radius=6.0)
+        model = builder.finalize(device="cpu")
+    """
+
+    def __init__(
+        self,
+        physics: PhysicsConfig | None = None,
+        drive: DriveConfig | None = None,
+        detection: DetectionConfig | None = None,
+        *,
+        seed: int = 0,
+    ):
+        self.physics = physics or PhysicsConfig()
+        self.drive = drive or DriveConfig()
+        self.detection = detection or DetectionConfig()
+        if self.physics.solver not in SOLVERS:
+            raise ValueError(f"physics.solver = {self.physics.solver!r}; allowed: {', '.join(SOLVERS)}")
+        self.characters: list[CharacterSpec] = []
+        self.events: list[Event] = []
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def character_count(self) -> int:
+        return len(self.characters)
+
+    # ---------------------------------------------------------------- characters
+    def add_character(
+        self,
+        morphology: Morphology | None = None,
+        *,
+        position: tuple[float, float] = (0.0, 0.0),
+        heading: float = 0.0,
+        drop_height: float | None = None,
+        seed: int | None = None,
+    ) -> int:
+        """Adds one character and returns its index.
+
+        Args:
+            morphology: Body proportions (default: the 1.75 m, 70 kg average adult).
+            position: Ground position [m].
+            heading: Facing direction [rad about +Z].
+            drop_height: If given, spawn in a random orientation and pose this high [m] and let it fall.
+            seed: Seed of the random drop pose (default: drawn from the builder's generator).
+        """
+        if drop_height is not None and not (0.2 <= drop_height <= 10.0):
+            raise ValueError(f"drop_height = {drop_height} m is outside [0.2, 10]")
+        spec = CharacterSpec(
+            morphology or Morphology(),
+            (float(position[0]), float(position[1])),
+            float(heading),
+            drop_height,
+            int(self.rng.integers(2**31)) if seed is None else int(seed),
+        )
+        self.characters.append(spec)
+        return len(self.characters) - 1
+
+    def add_character_grid(
+        self, count: int, *, spacing: float = 1.5, morphologies=None, origin=(0.0, 0.0), heading: float = 0.0, **kw
+    ) -> list[int]:
+        """Adds ``count`` characters on a square grid centred on ``origin``.
+
+        Args:
+            morphologies: None, one Morphology, a sequence of ``count``, or a callable ``(rng, i) -> Morphology``.
+        """
+        _check_count(count)
+        cols = max(1, math.ceil(math.sqrt(count)))
+        rows = math.ceil(count / cols)
+        ids = []
+        for i in range(count):
+            r, c = divmod(i, cols)
+            pos = (origin[0] + (c - 0.5 * (cols - 1)) * spacing, origin[1] + (r - 0.5 * (rows - 1)) * spacing)
+            ids.append(self.add_character(self._morph(morphologies, i), position=pos, heading=heading, **kw))
+        return ids
+
+    def add_character_disc(
+        self, count: int, *, radius: float, min_distance: float = 1.0, morphologies=None, origin=(0.0, 0.0), **kw
+    ) -> list[int]:
+        """Adds ``count`` characters at random positions in a disc, at least ``min_distance`` apart, random headings."""
+        _check_count(count)
+        if count * (min_distance**2) > 0.7 * radius * radius:
+            raise ValueError(f"{count} characters {min_distance} m apart do not fit in a disc of radius {radius} m")
+        pts: list[np.ndarray] = []
+        tries = 0
+        while len(pts) < count:
+            tries += 1
+            if tries > 200 * count + 1000:
+                raise ValueError(f"could not place {count} characters {min_distance} m apart in radius {radius} m")
+            p = self.rng.uniform(-radius, radius, 2)
+            if p @ p > radius * radius or any(np.sum((p - q) ** 2) < min_distance**2 for q in pts[-400:]):
+                continue
+            pts.append(p)
+        ids = []
+        for i, p in enumerate(pts):
+            h = float(self.rng.uniform(-math.pi, math.pi))
+            ids.append(
+                self.add_character(self._morph(morphologies, i), position=(origin[0] + p[0], origin[1] + p[1]), heading=h, **kw)
+            )
+        return ids
+
+    def _morph(self, morphologies, i: int) -> Morphology:
+        if morphologies is None:
+            return Morphology()
+        if isinstance(morphologies, Morphology):
+            return morphologies
+        if callable(morphologies):
+            return morphologies(self.rng, i)
+        return morphologies[i]
+
+    # ---------------------------------------------------------------- events
+    def add_push(
+        self,
+        *,
+        time: float,
+        force: tuple[float, float, float],
+        duration: float = 0.1,
+        character: int = -1,
+        body: str | int = "chest",
+    ):
+        """Pushes one body of one character (or of all characters with ``character=-1``).
+
+        Args:
+            time: Start time [s].
+            force: World-frame force [N], applied at the body's centre of mass.
+            duration: How long the force acts [s] (impulse = force · duration).
+            character: Target character index, -1 for all.
+            body: Body name or index within the character.
+        """
+        from .humanoid import BODY_NAMES
+
+        b = BODY_NAMES.index(body) if isinstance(body, str) else int(body)
+        if not 0 <= b < len(BODY_NAMES):
+            raise ValueError(f"push body {body!r} does not exist; bodies: {', '.join(BODY_NAMES)}")
+        _check_time(time, duration)
+        self.events.append(Event(EventKind.PUSH, float(time), float(duration), int(character), b, tuple(map(float, force))))
+
+    def add_blast(self, *, center, time: float, magnitude: float, radius: float, duration: float = 0.1):
+        """A radial blast: every body within ``radius`` of ``center`` gets ``magnitude · (1 − d/radius)``
+        newtons per kilogram of its mass, pointing away from the centre, for ``duration`` seconds."""
+        _check_time(time, duration)
+        if radius <= 0 or magnitude < 0:
+            raise ValueError(f"blast radius must be > 0 and magnitude >= 0 (got {radius}, {magnitude})")
+        self.events.append(
+            Event(EventKind.BLAST, float(time), float(duration), -1, 0, tuple(map(float, center)), float(magnitude), float(radius))
+        )
+
+    # ---------------------------------------------------------------- finalize
+    def finalize(self, device: str | None = None) -> CrowdModel:
+        """Builds the newton model and the per-character arrays on ``device``."""
+        if not self.characters:
+            raise ValueError("the crowd has no characters")
+        device = wp.get_device(device)
+        cfg = self.physics
+        drive = self.drive
+        material = ContactMaterial(mu=cfg.friction)
+
+        scene = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
+        templates: dict[Morphology, tuple] = {}
+        layouts = []
+        for i, spec in enumerate(self.characters):
+            if spec.morphology not in templates:
+                layout = character_layout(spec.morphology)
+                ke, kd = drive_gains(layout, drive, cfg.dt)
+                char = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
+                add_character_articulation(char, layout, material=material, drive_ke=np.zeros_like(ke), drive_kd=kd)
+                templates[spec.morphology] = (layout, char, ke, kd)
+            layout, char, _, _ = templates[spec.morphology]
+            layouts.append(layout)
+            if cfg.shared_world:
+                scene.add_builder(char, label_prefix=f"c{i}")
+            else:
+                scene.begin_world()
+                scene.add_builder(char, label_prefix=f"c{i}")
+                scene.end_world()
+        scene.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.friction, ke=2.0e4, kd=500.0))
+        n = len(self.characters)
+        scene.rigid_contact_max = cfg.rigid_contact_max or 48 * n
+        physics = scene.finalize(device=device)
+
+        model = CrowdModel()
+        model.physics = physics
+        model.device = device
+        model.character_count = n
+        model.physics_config = cfg
+        model.drive_config = drive
+        model.detection_config = self.detection
+        model.morphologies = [s.morphology for s in self.characters]
+        model.layouts = layouts
+        nb, nd = CrowdModel.body_count, CrowdModel.dof_count
+
+        def arr(values, dtype=float):
+            return wp.array(np.asarray(values), dtype=dtype, device=device)
+
+        model.character_height = arr([s.morphology.height for s in self.characters])
+        model.character_mass = arr([lay.total_mass for lay in layouts])
+        model.character_stand_pelvis_height = arr([lay.stand_pelvis_height for lay in layouts])
+        limb_keys = ("thigh", "shin", "upper_arm", "forearm", "foot", "ankle_height", "hip_y", "shoulder_y", "shoulder_z")
+        model.character_limb_length = arr([[lay.limb_lengths[k] for k in limb_keys] for lay in layouts])
+        model.body_mass = arr([lay.body_mass for lay in layouts])
+        model.body_half_extent = arr([[s.size for s in lay.shapes] for lay in layouts], wp.vec3)
+        model.body_shape_offset = arr([[s.center for s in lay.shapes] for lay in layouts], wp.vec3)
+        model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
+        model.dof_kp = arr([templates[s.morphology][2] for s in self.characters])
+        model.dof_kd = arr([templates[s.morphology][3] for s in self.characters])
+        model.dof_lower = arr([lay.dof_lower for lay in layouts])
+        model.dof_upper = arr([lay.dof_upper for lay in layouts])
+        assert physics.body_count == n * nb and physics.joint_dof_count == n * CrowdModel.qd_count
+
+        # Initial configuration: root pose per character; dropped characters get a random pose.
+        q = physics.joint_q.numpy().reshape(n, CrowdModel.coord_count)
+        phase = np.full(n, int(RisePhase.STANDING), dtype=np.int32)
+        for i, (spec, lay) in enumerate(zip(self.characters, layouts, strict=True)):
+            rng = np.random.default_rng(spec.seed)
+            if spec.drop_height is None:
+                rot = _quat_about_z(spec.heading)
+                z = lay.stand_pelvis_height
+            else:
+                rot = _random_quat(rng)
+                z = spec.drop_height
+                lo, hi = lay.dof_lower, lay.dof_upper
+                q[i, 7:] = np.clip(rng.uniform(lo, hi) * 0.4, lo, hi)
+                phase[i] = int(RisePhase.FALLING)
+            q[i, 0:3] = (spec.position[0], spec.position[1], z)
+            q[i, 3:7] = rot
+        physics.joint_q.assign(q.reshape(-1))
+        model.initial_phase = phase
+
+        ev = self.events
+        model.events = list(ev)
+        model.event_count = len(ev)
+        model.event_kind = arr([int(e.kind) for e in ev] or [0], wp.int32)
+        model.event_character = arr([e.character for e in ev] or [-1], wp.int32)
+        model.event_body = arr([e.body for e in ev] or [0], wp.int32)
+        model.event_time = arr([e.time for e in ev] or [0.0])
+        model.event_duration = arr([e.duration for e in ev] or [0.0])
+        model.event_vector = arr([e.vector for e in ev] or [(0.0, 0.0, 0.0)], wp.vec3)
+        model.event_magnitude = arr([e.magnitude for e in ev] or [0.0])
+        model.event_radius = arr([e.radius for e in ev] or [0.0])
+        for e in ev:
+            if e.character >= n:
+                raise ValueError(f"push targets character {e.character}, but the crowd has {n}")
+        return model
+
+
+def drive_gains(layout, drive: DriveConfig, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """PD gains of one character: ``kp = (2π f)^2 I`` on the driven inertia, capped so the explicit spring
+    stays stable for the light side at ``dt`` (ω_light · dt ≤ 0.9), and a passive damping that critically
+    damps the light side (the solver integrates it implicitly)."""
+    omega = 2.0 * math.pi * drive.stiffness_hz
+    light = layout.dof_inertia_light
+    kp = np.minimum(omega * omega * layout.dof_inertia, 0.81 * light / (dt * dt))
+    kd = 2.0 * drive.damping_ratio * np.sqrt(kp * light)
+    return kp, kd
+
+
+def _check_count(count: int):
+    if not isinstance(count, int) or count < 1:
+        raise ValueError(f"character count must be a positive integer, got {count!r}")
+
+
+def _check_time(time: float, duration: float):
+    if not (math.isfinite(time) and time >= 0.0):
+        raise ValueError(f"event time must be >= 0 s, got {time}")
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"event duration must be > 0 s, got {duration}")
+
+
+def _quat_about_z(angle: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle))
+
+
+def _random_quat(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)

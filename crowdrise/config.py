@@ -1,0 +1,74 @@
+"""Frozen configuration dataclasses shared by the builder, the simulator and scene files."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["DetectionConfig", "DriveConfig", "PhysicsConfig", "SOLVERS"]
+
+SOLVERS = ("xpbd", "mujoco")
+"""Physics solvers crowdrise can step with."""
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """How the crowd is stepped."""
+
+    solver: str = "xpbd"
+    """Physics solver: ``"xpbd"`` (default, stable on CPU and GPU) or ``"mujoco"`` (MuJoCo C on CPU with one
+    shared world, mujoco_warp on CUDA)."""
+    fps: float = 60.0
+    """Frame rate [Hz]: collision detection, recording and host callbacks run once per frame. 10–240."""
+    substeps: int = 10
+    """Solver steps per frame; dt = 1 / (fps · substeps). 1–64."""
+    iterations: int = 4
+    """XPBD constraint iterations per step. 1–32."""
+    shared_world: bool = True
+    """All characters in one world with character-character contact; ``False`` puts each in its own world."""
+    friction: float = 1.0
+    """Coulomb friction of every shape against ground and each other [1]. 0.2–3."""
+    gravity: float = -9.81
+    """Gravity along +Z [m/s^2]."""
+    rigid_contact_max: int = 0
+    """Contact buffer size; 0 sizes it from the character count (48 per character)."""
+
+    @property
+    def dt(self) -> float:
+        """Solver time step [s]."""
+        return 1.0 / (self.fps * self.substeps)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """PD servo tuning shared by all characters; gains scale with each DoF's driven inertia."""
+
+    stiffness_hz: float = 2.0
+    """Natural frequency of the PD servo around its driven inertia [Hz]: ke = (2π f)^2 · I. 0.2–20."""
+    damping_ratio: float = 0.5
+    """Damping ratio of the servo: kd = 2 ζ (2π f) · I. 0–4."""
+    falling_tone: float = 0.25
+    """Fraction of the standing stiffness kept while falling (protective muscle tone). 0–1."""
+    resting_tone: float = 0.08
+    """Fraction of the standing stiffness kept while lying and settling. 0–1."""
+    balance_gain: float = 1.5
+    """Ankle-strategy gain: target ankle angle change per metre of CoM offset from the feet [rad/m]."""
+    balance_damping: float = 0.35
+    """Ankle-strategy gain on CoM velocity [rad/(m/s)]."""
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """Fall and rest detection thresholds."""
+
+    fall_tilt_deg: float = 50.0
+    """A standing character has fallen when its torso tilts past this angle from vertical [deg]. 10–90."""
+    fall_com_margin: float = 0.08
+    """…or when its CoM projection leaves the feet support polygon by more than this [m]."""
+    rest_linear_speed: float = 0.12
+    """At rest: every body's linear speed stays below this [m/s]."""
+    rest_angular_speed: float = 0.6
+    """At rest: every body's angular speed stays below this [rad/s]."""
+    rest_window: float = 0.5
+    """…for this long [s] (the paper waits for the character to stop rolling or sliding)."""
+    unstable_speed: float = 60.0
+    """A body faster than this [m/s], or any non-finite value, quarantines the character."""

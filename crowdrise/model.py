@@ -1,0 +1,215 @@
+"""Crowd data: the immutable :class:`CrowdModel`, the time-varying :class:`CrowdState` and :class:`CrowdControl`.
+
+Characters are a batch axis. Every character has the same topology (14 bodies, 31 actuated DoFs), so the
+flat newton arrays are character-major: body ``b`` of character ``c`` is ``c * body_count + b``.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import newton
+import numpy as np
+import warp as wp
+
+from .config import DetectionConfig, DriveConfig, PhysicsConfig
+from .humanoid import BODY_NAMES, DOF_NAMES
+
+__all__ = ["CrowdControl", "CrowdModel", "CrowdState", "EventKind", "RisePhase"]
+
+
+class RisePhase(IntEnum):
+    """Per-character phase of the fall / rise state machine (mirrored in ``CrowdState.phase``)."""
+
+    NONE = 0
+    STANDING = 1
+    """Upright; the standing balance controller holds the pose."""
+    FALLING = 2
+    """Fall detected; protective muscle tone while the body hits the ground."""
+    SETTLING = 3
+    """Down; waiting for linear and angular speeds to stay under the rest thresholds."""
+    RESTING = 4
+    """At rest on the ground (rest detection fired); the rise controller starts from here."""
+    ROLLING = 5
+    """Paper phase 0: roll to the front or back, hands and feet to the sides."""
+    CRAWLING = 6
+    """Paper phase 1: shift the CoM toward the feet over a support triangle, swapping support hands."""
+    LIFTING = 7
+    """Paper phase 2: CoM over the feet; rise vertically until the legs are extended."""
+    QUARANTINED = 8
+    """Non-finite or exploding state detected; the character is frozen out and reported."""
+
+
+class EventKind(IntEnum):
+    """Kinds of user-specified perturbations (the only external forces on characters)."""
+
+    NONE = 0
+    PUSH = 1
+    """A force on one body of one character (or all) over a time window."""
+    BLAST = 2
+    """A radial force from a point, falling off linearly to zero at the radius, on every body in range."""
+
+
+# Columns of the per-character float metrics array.
+METRIC_NAMES = (
+    "time_fallen",
+    "time_rested",
+    "time_stood",
+    "attempts",
+    "peak_torque_ratio",
+    "balanced_time",
+    "rise_time",
+    "support_slip",
+    "limit_violation_time",
+)
+"""Columns of :attr:`CrowdState.metrics`. Times are simulation times [s] (-1 = not yet)."""
+
+
+class CrowdModel:
+    """Static description of a crowd, built once by :meth:`crowdrise.CrowdBuilder.finalize`."""
+
+    body_count = len(BODY_NAMES)
+    """Bodies per character."""
+    dof_count = len(DOF_NAMES)
+    """Actuated DoFs per character."""
+    coord_count = 7 + len(DOF_NAMES)
+    """Joint coordinates per character (free root: 3 position + 4 quaternion)."""
+    qd_count = 6 + len(DOF_NAMES)
+    """Joint velocity DoFs per character (free root: 6)."""
+
+    def __init__(self):
+        self.physics: newton.Model | None = None
+        """The underlying newton model (all characters plus the ground)."""
+        self.device = None
+        """Warp device the arrays live on."""
+        self.character_count = 0
+        """Number of characters."""
+        self.physics_config = PhysicsConfig()
+        self.drive_config = DriveConfig()
+        self.detection_config = DetectionConfig()
+        self.morphologies: list = []
+        """Per-character :class:`~crowdrise.humanoid.Morphology` (host side, for export and reports)."""
+        self.layouts: list = []
+        """Per-character :class:`~crowdrise.humanoid.CharacterLayout` (host side)."""
+
+        self.character_height: wp.array[float] | None = None
+        """Standing height [m], shape (character_count,)."""
+        self.character_mass: wp.array[float] | None = None
+        """Total mass [kg], shape (character_count,)."""
+        self.character_stand_pelvis_height: wp.array[float] | None = None
+        """Pelvis (hip centre) height in the rest pose [m], shape (character_count,)."""
+        self.character_limb_length: wp.array2d[float] | None = None
+        """thigh, shin, upper arm, forearm, foot, ankle height, hip half-width, shoulder half-width,
+        shoulder height [m], shape (character_count, 9)."""
+        self.body_mass: wp.array2d[float] | None = None
+        """Segment masses [kg], shape (character_count, body_count)."""
+        self.body_half_extent: wp.array2d[wp.vec3] | None = None
+        """Shape half extents (box), (radius, half height, 0) (capsule) or (radius, 0, 0) (sphere) [m],
+        shape (character_count, body_count)."""
+        self.body_shape_offset: wp.array2d[wp.vec3] | None = None
+        """Shape centre in the body frame [m], shape (character_count, body_count)."""
+        self.dof_torque_limit: wp.array2d[float] | None = None
+        """Peak joint torque [N·m], shape (character_count, dof_count)."""
+        self.dof_kp: wp.array2d[float] | None = None
+        """PD stiffness [N·m/rad], shape (character_count, dof_count); the kernel applies the spring as a
+        joint torque clamped to ``dof_torque_limit``."""
+        self.dof_kd: wp.array2d[float] | None = None
+        """PD damping [N·m·s/rad], shape (character_count, dof_count); integrated implicitly by the solver
+        as its joint-drive damping (``physics.joint_target_kd``)."""
+        self.dof_lower: wp.array2d[float] | None = None
+        """Lower joint limit [rad], shape (character_count, dof_count)."""
+        self.dof_upper: wp.array2d[float] | None = None
+        """Upper joint limit [rad], shape (character_count, dof_count)."""
+
+        self.event_kind: wp.array[wp.int32] | None = None
+        """:class:`EventKind` per event, shape (event_count,)."""
+        self.event_character: wp.array[wp.int32] | None = None
+        """Target character of a push (-1 = all), shape (event_count,)."""
+        self.event_body: wp.array[wp.int32] | None = None
+        """Target body (index within the character) of a push, shape (event_count,)."""
+        self.event_time: wp.array[float] | None = None
+        """Start time [s], shape (event_count,)."""
+        self.event_duration: wp.array[float] | None = None
+        """Duration [s], shape (event_count,)."""
+        self.event_vector: wp.array[wp.vec3] | None = None
+        """Push force [N] or blast centre [m], shape (event_count,)."""
+        self.event_magnitude: wp.array[float] | None = None
+        """Blast peak force per kilogram of body mass [N/kg], shape (event_count,)."""
+        self.event_radius: wp.array[float] | None = None
+        """Blast radius [m], shape (event_count,)."""
+        self.event_count = 0
+        self.events: list = []
+        """Host copies of the events, for reports."""
+
+        self.initial_phase: np.ndarray | None = None
+        """Phase each character starts in (STANDING, or FALLING for dropped characters), shape (character_count,)."""
+        self.rise_enabled = False
+        """Whether resting characters start the rise controller (the rise issue adds it)."""
+
+    @property
+    def dt(self) -> float:
+        return self.physics_config.dt
+
+    def state(self) -> CrowdState:
+        """Allocates a state initialised to the model's start configuration."""
+        return CrowdState(self)
+
+    def control(self) -> CrowdControl:
+        """Allocates a control buffer."""
+        return CrowdControl(self)
+
+
+class CrowdState:
+    """Time-varying crowd state: physics plus the per-character state machine. Double-buffer it."""
+
+    def __init__(self, model: CrowdModel):
+        n = model.character_count
+        dev = model.device
+        self.physics: newton.State = model.physics.state()
+        """newton state: ``body_q`` [m, quat], ``body_qd`` [m/s, rad/s], ``body_f`` [N, N·m], ``joint_q``."""
+        self.time = wp.zeros(1, dtype=float, device=dev)
+        """Simulation time [s], shape (1,) (on the device so graph replay advances it)."""
+        self.phase = wp.array(model.initial_phase, dtype=wp.int32, device=dev)
+        """:class:`RisePhase` per character, shape (character_count,)."""
+        self.phase_time = wp.zeros(n, dtype=float, device=dev)
+        """Time spent in the current phase [s], shape (character_count,)."""
+        self.rest_timer = wp.zeros(n, dtype=float, device=dev)
+        """Time the character has continuously been under the rest thresholds [s], shape (character_count,)."""
+        self.com = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Whole-body centre of mass [m], shape (character_count,)."""
+        self.com_vel = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Centre-of-mass velocity [m/s], shape (character_count,)."""
+        self.tilt = wp.zeros(n, dtype=float, device=dev)
+        """Torso (chest) tilt from vertical [rad], shape (character_count,)."""
+        self.support_distance = wp.zeros(n, dtype=float, device=dev)
+        """Signed distance of the CoM projection outside the feet support polygon [m] (negative inside;
+        large positive when no foot touches the ground), shape (character_count,)."""
+        self.metrics = wp.array(np.tile(_metric_init(), (n, 1)), dtype=float, device=dev)
+        """Per-character metrics, columns :data:`METRIC_NAMES`, shape (character_count, len(METRIC_NAMES))."""
+
+    def assign(self, other: CrowdState):
+        """Copies ``other`` into this state."""
+        self.physics.assign(other.physics)
+        for name in ("time", "phase", "phase_time", "rest_timer", "com", "com_vel", "tilt", "support_distance", "metrics"):
+            wp.copy(getattr(self, name), getattr(other, name))
+
+
+def _metric_init() -> np.ndarray:
+    init = np.zeros(len(METRIC_NAMES), dtype=np.float32)
+    for i, name in enumerate(METRIC_NAMES):
+        if name.startswith("time_"):
+            init[i] = -1.0
+    return init
+
+
+class CrowdControl:
+    """Per-step control: joint torques written by the controller (``physics.joint_f``)."""
+
+    def __init__(self, model: CrowdModel):
+        self.physics: newton.Control = model.physics.control()
+        """newton control; ``joint_f`` holds the PD spring torques [N·m] (root DoFs stay zero)."""
+        self.dof_target = wp.zeros((model.character_count, model.dof_count), dtype=float, device=model.device)
+        """Desired joint angle before torque-limit saturation [rad], shape (character_count, dof_count)."""
+        self.dof_torque = wp.zeros((model.character_count, model.dof_count), dtype=float, device=model.device)
+        """Drive torque τ = clamp(kp (θ_d − θ)) − kd θ' [N·m] (the damping part is integrated implicitly by
+        the solver), shape (character_count, dof_count)."""

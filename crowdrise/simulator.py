@@ -1,0 +1,121 @@
+"""Steps a crowd: perturbations, the per-character state machine and controller, and the physics solver."""
+
+from __future__ import annotations
+
+import newton
+import numpy as np
+import warp as wp
+
+from .kernels import apply_events, update_characters
+from .model import METRIC_NAMES, CrowdModel, CrowdState, RisePhase
+
+__all__ = ["CrowdSimulator"]
+
+
+def _make_solver(model: CrowdModel):
+    cfg = model.physics_config
+    if cfg.solver == "xpbd":
+        return newton.solvers.SolverXPBD(model.physics, iterations=cfg.iterations)
+    if cfg.solver == "mujoco":
+        cpu = not model.device.is_cuda
+        if cpu and not cfg.shared_world and model.character_count > 1:
+            raise ValueError(
+                "solver 'mujoco' on the CPU steps only the first of several separate worlds; "
+                "use physics.shared_world = true or the xpbd solver"
+            )
+        return newton.solvers.SolverMuJoCo(model.physics, use_mujoco_cpu=cpu, disable_contacts=False)
+    raise ValueError(f"unknown solver {cfg.solver!r}")
+
+
+class CrowdSimulator:
+    """Owns the solver, the collision pipeline, two :class:`CrowdState` buffers and the control.
+
+    Call :meth:`step_frame` once per frame; on CUDA the frame's substeps are captured into a CUDA graph on
+    the first call and replayed afterwards. Nothing inside a frame synchronises with the host.
+    """
+
+    def __init__(self, model: CrowdModel, *, use_graph: bool | None = None):
+        self.model = model
+        self.state_0: CrowdState = model.state()
+        self.state_1: CrowdState = model.state()
+        self.control = model.control()
+        newton.eval_fk(model.physics, model.physics.joint_q, model.physics.joint_qd, self.state_0.physics)
+        self.state_1.physics.assign(self.state_0.physics)
+        self.solver = _make_solver(model)
+        self._uses_newton_contacts = model.physics_config.solver == "xpbd"
+        self.pipeline = None
+        self.contacts = None
+        if self._uses_newton_contacts:
+            self.pipeline = newton.CollisionPipeline(
+                model.physics, broad_phase="sap", rigid_contact_max=model.physics.rigid_contact_max
+            )
+            self.contacts = self.pipeline.contacts()
+        self.frame = 0
+        self.use_graph = model.device.is_cuda if use_graph is None else bool(use_graph and model.device.is_cuda)
+        self._graph = None
+        if model.physics_config.substeps % 2 == 1:
+            # The frame must end in state_0 so a captured graph replays with the same buffers.
+            raise ValueError("physics.substeps must be even (double-buffered graph capture)")
+
+    @property
+    def state(self) -> CrowdState:
+        """The current state (valid between frames)."""
+        return self.state_0
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s] (host-side frame count × frame time; no device sync)."""
+        return self.frame / self.model.physics_config.fps
+
+    def _simulate_frame(self):
+        model = self.model
+        dt = model.dt
+        if self.pipeline is not None:
+            self.pipeline.collide(self.state_0.physics, self.contacts)
+        for _ in range(model.physics_config.substeps):
+            s_in, s_out = self.state_0, self.state_1
+            s_in.physics.clear_forces()
+            apply_events(model, s_in, self.control)
+            newton.eval_ik(model.physics, s_in.physics, s_in.physics.joint_q, s_in.physics.joint_qd)
+            update_characters(model, s_in, s_out, self.control)
+            self.solver.step(s_in.physics, s_out.physics, self.control.physics, self.contacts, dt)
+            self.state_0, self.state_1 = s_out, s_in
+
+    def step_frame(self):
+        """Advances the crowd by one frame (``substeps`` solver steps)."""
+        if self.use_graph:
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.model.device) as capture:
+                    self._simulate_frame()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._simulate_frame()
+        self.frame += 1
+
+    def run(self, seconds: float, *, callback=None):
+        """Runs for ``seconds``; ``callback(sim)`` is called after every frame."""
+        frames = int(round(seconds * self.model.physics_config.fps))
+        for _ in range(frames):
+            self.step_frame()
+            if callback is not None:
+                callback(self)
+
+    # ------------------------------------------------------------------ host readbacks (sync)
+    def phases(self) -> np.ndarray:
+        """Current :class:`RisePhase` per character (host copy), shape (character_count,)."""
+        return self.state_0.phase.numpy()
+
+    def phase_counts(self) -> dict[str, int]:
+        """How many characters are in each phase."""
+        ph = self.phases()
+        return {p.name: int((ph == p).sum()) for p in RisePhase if p != RisePhase.NONE}
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Per-character metrics (host copies) keyed by :data:`~crowdrise.model.METRIC_NAMES`."""
+        m = self.state_0.metrics.numpy()
+        return {name: m[:, i] for i, name in enumerate(METRIC_NAMES)}
+
+    def body_transforms(self) -> np.ndarray:
+        """Body poses [m, quat xyzw], shape (character_count, body_count, 7)."""
+        return self.state_0.physics.body_q.numpy().reshape(self.model.character_count, CrowdModel.body_count, 7)

@@ -1,0 +1,1 @@
+"""Scene files shipped with crowdrise (TOML)."""
