@@ -72,7 +72,8 @@ def _set_target(
     dof_target: wp.array2d[float],
     dof_torque: wp.array2d[float],
 ):
-    """Applies the saturated PD spring torque of DoF ``k`` of character ``c``; returns |τ| / τ_max."""
+    """Applies the saturated PD spring torque of DoF ``k`` of character ``c``; returns the active torque's
+    |τ_spring| / τ_max (the passive damping is not muscle effort)."""
     qi = c * COORD_COUNT + 7 + k
     vi = c * QD_COUNT + 6 + k
     theta = joint_q[qi]
@@ -83,7 +84,7 @@ def _set_target(
     dof_target[c, k] = desired
     tau = spring - dof_kd[c, k] * joint_qd[vi]
     dof_torque[c, k] = tau
-    return wp.abs(tau) / wp.max(limit, 1.0e-6)
+    return wp.abs(spring) / wp.max(limit, 1.0e-6)
 
 
 @wp.kernel
