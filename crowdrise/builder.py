@@ -9,6 +9,9 @@ import newton
 import numpy as np
 import warp as wp
 
+from newton.geometry import compute_inertia_shape
+from newton._src.geometry.utils import compute_shape_radius
+
 from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig
 from .humanoid import Morphology, character_layout
@@ -210,25 +213,26 @@ class CrowdBuilder:
         material = ContactMaterial(mu=cfg.friction)
 
         scene = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
-        templates: dict[Morphology, tuple] = {}
-        layouts = []
-        for i, spec in enumerate(self.characters):
-            if spec.morphology not in templates:
-                layout = character_layout(spec.morphology)
-                ke, kd = drive_gains(layout, drive, cfg.dt)
-                char = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
-                add_character_articulation(char, layout, material=material, drive_ke=np.zeros_like(ke), drive_kd=kd)
-                templates[spec.morphology] = (layout, char, ke, kd)
-            layout, char, _, _ = templates[spec.morphology]
-            layouts.append(layout)
-            if cfg.shared_world:
-                scene.add_builder(char, label_prefix=f"c{i}")
-            else:
-                scene.begin_world()
-                scene.add_builder(char, label_prefix=f"c{i}")
-                scene.end_world()
-        scene.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.friction, ke=2.0e4, kd=500.0))
+        # Build the nominal character once, replicate it in one batched pass, then rewrite the per-character
+        # geometry, mass properties, joint anchors and drive parameters in the builder's flat lists. Building
+        # one articulation per distinct morphology instead costs ~30 ms each (30 s for 1,024 characters).
+        nominal = character_layout(Morphology())
+        kp0, kd0 = drive_gains(nominal, drive, cfg.dt)
+        template = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
+        add_character_articulation(template, nominal, material=material, drive_ke=np.zeros_like(kp0), drive_kd=kd0)
         n = len(self.characters)
+        scene.replicate(template, n, separate_worlds=not cfg.shared_world)
+        cache: dict[Morphology, tuple] = {}
+        layouts = []
+        gains = []
+        for spec in self.characters:
+            if spec.morphology not in cache:
+                layout = character_layout(spec.morphology)
+                cache[spec.morphology] = (layout, *drive_gains(layout, drive, cfg.dt), _mass_properties(layout))
+            layouts.append(cache[spec.morphology][0])
+            gains.append(cache[spec.morphology][1:3])
+        _patch_characters(scene, [cache[s.morphology] for s in self.characters])
+        scene.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.friction, ke=2.0e4, kd=500.0))
         scene.rigid_contact_max = cfg.rigid_contact_max or 48 * n
         physics = scene.finalize(device=device)
 
@@ -255,8 +259,8 @@ class CrowdBuilder:
         model.body_half_extent = arr([[s.size for s in lay.shapes] for lay in layouts], wp.vec3)
         model.body_shape_offset = arr([[s.center for s in lay.shapes] for lay in layouts], wp.vec3)
         model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
-        model.dof_kp = arr([templates[s.morphology][2] for s in self.characters])
-        model.dof_kd = arr([templates[s.morphology][3] for s in self.characters])
+        model.dof_kp = arr([g[0] for g in gains])
+        model.dof_kd = arr([g[1] for g in gains])
         model.dof_lower = arr([lay.dof_lower for lay in layouts])
         model.dof_upper = arr([lay.dof_upper for lay in layouts])
         assert physics.body_count == n * nb and physics.joint_dof_count == n * CrowdModel.qd_count
@@ -306,6 +310,47 @@ def drive_gains(layout, drive: DriveConfig, dt: float) -> tuple[np.ndarray, np.n
     kp = np.minimum(omega * omega * layout.dof_inertia, 0.81 * light / (dt * dt))
     kd = 2.0 * drive.damping_ratio * np.sqrt(kp * light)
     return kp, kd
+
+
+def _mass_properties(layout) -> list[tuple[float, tuple, np.ndarray]]:
+    """(mass, com, inertia about com) of each body's shape, computed with newton's own shape formulas."""
+    out = []
+    for shape in layout.shapes:
+        kind = {"box": newton.GeoType.BOX, "capsule": newton.GeoType.CAPSULE, "sphere": newton.GeoType.SPHERE}[shape.kind]
+        m, _, inertia = compute_inertia_shape(kind, wp.vec3(*shape.size), None, shape.density)
+        out.append((float(m), shape.center, inertia, kind))
+    return out
+
+
+def _patch_characters(scene: newton.ModelBuilder, per_character: list[tuple]):
+    """Rewrites replicated nominal characters to their own morphologies (builder lists, before finalize)."""
+    from .humanoid import body_parent_index
+
+    nb, nq = CrowdModel.body_count, CrowdModel.qd_count
+    parents = body_parent_index()
+    identity = wp.quat_identity()
+    for c, (layout, _kp, kd, mass_props) in enumerate(per_character):
+        b0 = c * nb
+        for b in range(nb):
+            i = b0 + b
+            shape = layout.shapes[b]
+            m, com, inertia, kind = mass_props[b]
+            scene.shape_scale[i] = wp.vec3(*shape.size)
+            scene.shape_transform[i] = wp.transform(wp.vec3(*shape.center), identity)
+            scene.shape_collision_radius[i] = compute_shape_radius(kind, shape.size, None)
+            scene.body_mass[i] = m
+            scene.body_inv_mass[i] = 1.0 / m
+            scene.body_com[i] = wp.vec3(*com)
+            scene.body_inertia[i] = inertia
+            scene.body_inv_inertia[i] = wp.inverse(inertia)
+            scene.body_q[i] = wp.transform(wp.vec3(*layout.body_origin[b]), identity)
+            if parents[b] >= 0:
+                offset = layout.body_origin[b] - layout.body_origin[parents[b]]
+                scene.joint_X_p[i] = wp.transform(wp.vec3(*offset), identity)
+        d0 = c * nq + 6
+        for k in range(CrowdModel.dof_count):
+            scene.joint_target_kd[d0 + k] = float(kd[k])
+            scene.joint_effort_limit[d0 + k] = float(layout.dof_torque_limit[k])
 
 
 def _check_count(count: int):
