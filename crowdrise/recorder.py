@@ -102,6 +102,8 @@ class FrameRecorder:
         n = self.model.character_count
         body_q = self._q.numpy()[:k].reshape(k, n, BODY_COUNT, 7)
         phase = self._phase.numpy()[:k]
+        if self._q.device.is_cpu:  # numpy() aliases CPU memory, which the next chunk overwrites
+            body_q, phase = body_q.copy(), phase.copy()
         frames = self._frames[:k].copy()
         self._fill = 0
         for sink in self._sinks:
