@@ -136,7 +136,7 @@ class CrowdBuilder:
     ) -> list[int]:
         """Adds ``count`` characters at random positions in a disc, at least ``min_distance`` apart, random headings."""
         _check_count(count)
-        if count * (min_distance**2) > 0.7 * radius * radius:
+        if count * (min_distance**2) > 1.5 * radius * radius:  # random packing fills ~55 % of the disc
             raise ValueError(f"{count} characters {min_distance} m apart do not fit in a disc of radius {radius} m")
         pts: list[np.ndarray] = []
         tries = 0
@@ -186,7 +186,7 @@ class CrowdBuilder:
         """
         from .humanoid import BODY_NAMES
 
-        b = BODY_NAMES.index(body) if isinstance(body, str) else int(body)
+        b = BODY_NAMES.index(body) if body in BODY_NAMES else (int(body) if not isinstance(body, str) else -1)
         if not 0 <= b < len(BODY_NAMES):
             raise ValueError(f"push body {body!r} does not exist; bodies: {', '.join(BODY_NAMES)}")
         _check_time(time, duration)

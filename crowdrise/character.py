@@ -33,7 +33,7 @@ _FILTERED_PAIRS = (
 class ContactMaterial:
     """Contact parameters shared by every character shape."""
 
-    def __init__(self, *, mu: float = 1.0, ke: float = 2.0e4, kd: float = 500.0, margin: float = 0.005):
+    def __init__(self, *, mu: float = 1.0, ke: float = 2.0e4, kd: float = 500.0, margin: float = 0.05):
         self.mu = mu
         """Coulomb friction coefficient [1]."""
         self.ke = ke
@@ -41,7 +41,8 @@ class ContactMaterial:
         self.kd = kd
         """Contact damping [N·s/m] (penalty solvers only)."""
         self.margin = margin
-        """Contact detection margin [m]."""
+        """Contact detection gap [m]: contacts closer than this are found ahead of time, so a body that
+        falls fast between two collision passes (one per frame) does not sink in before it is caught."""
 
 
 def add_character_articulation(

@@ -1,0 +1,159 @@
+"""Physics of the foundation: standing under PD, dropped ragdolls, pushes, blasts, detection (CPU device).
+
+One "lab" crowd runs once per session (module fixture) and several tests read its history, so Warp compiles
+its kernels once. Characters are placed 6 m apart so they never touch each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import crowdrise as cr
+from crowdrise.kernels import apply_events, update_characters
+from crowdrise.model import RisePhase
+
+FPS = 60.0
+SECONDS = 4.0
+
+STAND = 0  # standing, unperturbed
+DROP = 1  # dropped from 1.2 m in a random pose
+PUSH = 2  # standing, pushed at the chest at 0.5 s
+RING = list(range(3, 9))  # a ring of six around a blast at 1.0 s
+
+
+def lowest_point(body_q: np.ndarray, layout) -> float:
+    """Lowest point of all of a character's shapes [m] (for ground penetration)."""
+    low = np.inf
+    for b, shape in enumerate(layout.shapes):
+        p = body_q[b, :3]
+        q = body_q[b, 3:]  # x, y, z, w
+        rot = _quat_matrix(q)
+        c = p + rot @ np.asarray(shape.center)
+        if shape.kind == "sphere":
+            low = min(low, c[2] - shape.size[0])
+        elif shape.kind == "capsule":
+            axis = rot[:, 2]
+            low = min(low, c[2] - abs(axis[2]) * shape.size[1] - shape.size[0])
+        else:
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * shape.size
+            low = min(low, (c + corners @ rot.T)[:, 2].min())
+    return float(low)
+
+
+def _quat_matrix(q):
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@pytest.fixture(scope="module")
+def lab():
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(fps=FPS), seed=3)
+    builder.add_character(position=(0.0, 0.0))
+    builder.add_character(position=(6.0, 0.0), drop_height=1.2, seed=11)
+    builder.add_character(position=(12.0, 0.0))
+    builder.add_push(time=0.5, force=(450.0, 0.0, 0.0), duration=0.2, character=PUSH, body="chest")
+    center = np.array([0.0, 14.0])
+    for k in range(6):
+        a = 2 * math.pi * k / 6
+        builder.add_character(position=tuple(center + 1.2 * np.array([math.cos(a), math.sin(a)])), heading=a)
+    builder.add_blast(center=(0.0, 14.0, 0.3), time=1.0, magnitude=60.0, radius=4.0, duration=0.15)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    history = {"body_q": [], "phase": [], "time": []}
+    for _ in range(int(SECONDS * FPS)):
+        sim.step_frame()
+        history["body_q"].append(sim.body_transforms().copy())
+        history["phase"].append(sim.phases().copy())
+        history["time"].append(sim.time)
+    history = {k: np.asarray(v) for k, v in history.items()}
+    return model, sim, history
+
+
+def test_no_nan(lab):
+    _, _, h = lab
+    assert np.isfinite(h["body_q"]).all()
+
+
+def test_standing_pose_held(lab):
+    """A balanced standing pose held by PD on flat ground: pelvis height drifts < 2 cm over 2 s (and 4 s)."""
+    model, _, h = lab
+    z = h["body_q"][:, STAND, 0, 2]
+    stand = model.layouts[STAND].stand_pelvis_height
+    assert np.abs(z - stand).max() < 0.02, f"pelvis drift {np.abs(z - stand).max():.4f} m"
+    xy = h["body_q"][:, STAND, 0, :2]
+    assert np.linalg.norm(xy - xy[0], axis=1).max() < 0.05
+    assert (h["phase"][:, STAND] == RisePhase.STANDING).all()
+
+
+def test_dropped_ragdoll_rests_without_penetration(lab):
+    """A dropped ragdoll: no NaN, ground penetration < 1 cm in contact, comes to rest, rest detection fires.
+
+    The 1.2 m drop hits the ground at ~4 m/s, ~7 mm per 1/600 s step: the impact frame itself may sink up to
+    2 cm before the contact constraints push it out (measured 1.4 cm with XPBD, 4 iterations); from 0.25 s
+    after the first touch on, penetration stays under 1 cm.
+    """
+    model, sim, h = lab
+    lows = np.array([lowest_point(h["body_q"][f, DROP], model.layouts[DROP]) for f in range(len(h["time"]))])
+    assert lows.min() > -0.02, f"impact penetration {lows.min():.4f} m"
+    touch = int(np.argmax(lows < 0.005))
+    settled = lows[touch + int(0.25 * FPS) :]
+    assert settled.min() > -0.01, f"penetration {settled.min():.4f} m"
+    assert h["phase"][-1, DROP] == RisePhase.RESTING
+    rested = sim.metrics()["time_rested"][DROP]
+    assert 0.3 < rested < SECONDS
+    # at rest means still: the last half second moves < 1 cm
+    tail = h["body_q"][-30:, DROP, :, :3]
+    assert np.abs(tail - tail[-1]).max() < 0.01
+
+
+def test_push_knocks_over(lab):
+    """A 450 N × 0.2 s push (90 N·s, ~1.3 m/s on 70 kg) at the chest topples a standing character."""
+    _, sim, h = lab
+    fallen = sim.metrics()["time_fallen"][PUSH]
+    assert 0.5 <= fallen < 2.5
+    # before the push it stood
+    before = h["time"] < 0.5
+    assert (h["phase"][before, PUSH] == RisePhase.STANDING).all()
+    assert h["phase"][-1, PUSH] in (RisePhase.SETTLING, RisePhase.RESTING)
+    assert h["body_q"][-1, PUSH, 0, 2] < 0.4
+
+
+def test_blast_topples_ring(lab):
+    _, sim, h = lab
+    fallen = sim.metrics()["time_fallen"][RING]
+    assert (fallen >= 1.0).all(), fallen
+    # pushed radially outward from the blast centre
+    start = h["body_q"][0, RING, 0, :2] - np.array([0.0, 14.0])
+    end = h["body_q"][-1, RING, 0, :2] - np.array([0.0, 14.0])
+    assert (np.linalg.norm(end, axis=1) > np.linalg.norm(start, axis=1) + 0.2).all()
+
+
+def test_controller_writes_no_body_forces(lab):
+    """Only the scene's perturbations appear in body_f: the controller writes joint torques only."""
+    model, sim, _ = lab
+    s_in, s_out = model.state(), model.state()
+    s_in.assign(sim.state)
+    control = model.control()
+    wp.copy(s_in.time, wp.array([1.05], dtype=float, device=model.device))  # inside the blast window
+    s_in.physics.clear_forces()
+    apply_events(model, s_in)
+    events_only = s_in.physics.body_f.numpy().copy()
+    assert np.abs(events_only).sum() > 0.0
+    update_characters(model, s_in, s_out, control)
+    np.testing.assert_array_equal(s_in.physics.body_f.numpy(), events_only)
+    np.testing.assert_array_equal(s_out.physics.body_f.numpy(), 0.0)
+    # and the torques it does write stay inside each character's strength
+    torque = control.physics.joint_f.numpy().reshape(model.character_count, -1)
+    assert np.abs(torque[:, :6]).max() == 0.0, "root DoFs must not be actuated"
+    limit = model.dof_torque_limit.numpy()
+    assert (np.abs(torque[:, 6:]) <= limit * (1 + 1e-5)).all()
