@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import newton
 import numpy as np
 import warp as wp
-
-from newton.geometry import compute_inertia_shape
 from newton._src.geometry.utils import compute_shape_radius
+from newton.geometry import compute_inertia_shape
 
 from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig
@@ -152,7 +151,9 @@ class CrowdBuilder:
         for i, p in enumerate(pts):
             h = float(self.rng.uniform(-math.pi, math.pi))
             ids.append(
-                self.add_character(self._morph(morphologies, i), position=(origin[0] + p[0], origin[1] + p[1]), heading=h, **kw)
+                self.add_character(
+                    self._morph(morphologies, i), position=(origin[0] + p[0], origin[1] + p[1]), heading=h, **kw
+                )
             )
         return ids
 
@@ -190,7 +191,9 @@ class CrowdBuilder:
         if not 0 <= b < len(BODY_NAMES):
             raise ValueError(f"push body {body!r} does not exist; bodies: {', '.join(BODY_NAMES)}")
         _check_time(time, duration)
-        self.events.append(Event(EventKind.PUSH, float(time), float(duration), int(character), b, tuple(map(float, force))))
+        self.events.append(
+            Event(EventKind.PUSH, float(time), float(duration), int(character), b, tuple(map(float, force)))
+        )
 
     def add_blast(self, *, center, time: float, magnitude: float, radius: float, duration: float = 0.1):
         """A radial blast: every body within ``radius`` of ``center`` gets ``magnitude · (1 − d/radius)``
@@ -199,7 +202,16 @@ class CrowdBuilder:
         if radius <= 0 or magnitude < 0:
             raise ValueError(f"blast radius must be > 0 and magnitude >= 0 (got {radius}, {magnitude})")
         self.events.append(
-            Event(EventKind.BLAST, float(time), float(duration), -1, 0, tuple(map(float, center)), float(magnitude), float(radius))
+            Event(
+                EventKind.BLAST,
+                float(time),
+                float(duration),
+                -1,
+                0,
+                tuple(map(float, center)),
+                float(magnitude),
+                float(radius),
+            )
         )
 
     # ---------------------------------------------------------------- finalize
@@ -245,7 +257,6 @@ class CrowdBuilder:
         model.detection_config = self.detection
         model.morphologies = [s.morphology for s in self.characters]
         model.layouts = layouts
-        nb, nd = CrowdModel.body_count, CrowdModel.dof_count
 
         def arr(values, dtype=float):
             return wp.array(np.asarray(values), dtype=dtype, device=device)
@@ -253,7 +264,17 @@ class CrowdBuilder:
         model.character_height = arr([s.morphology.height for s in self.characters])
         model.character_mass = arr([lay.total_mass for lay in layouts])
         model.character_stand_pelvis_height = arr([lay.stand_pelvis_height for lay in layouts])
-        limb_keys = ("thigh", "shin", "upper_arm", "forearm", "foot", "ankle_height", "hip_y", "shoulder_y", "shoulder_z")
+        limb_keys = (
+            "thigh",
+            "shin",
+            "upper_arm",
+            "forearm",
+            "foot",
+            "ankle_height",
+            "hip_y",
+            "shoulder_y",
+            "shoulder_z",
+        )
         model.character_limb_length = arr([[lay.limb_lengths[k] for k in limb_keys] for lay in layouts])
         model.body_mass = arr([lay.body_mass for lay in layouts])
         model.body_half_extent = arr([[s.size for s in lay.shapes] for lay in layouts], wp.vec3)
@@ -263,7 +284,7 @@ class CrowdBuilder:
         model.dof_kd = arr([g[1] for g in gains])
         model.dof_lower = arr([lay.dof_lower for lay in layouts])
         model.dof_upper = arr([lay.dof_upper for lay in layouts])
-        assert physics.body_count == n * nb and physics.joint_dof_count == n * CrowdModel.qd_count
+        assert physics.body_count == n * CrowdModel.body_count and physics.joint_dof_count == n * CrowdModel.qd_count
 
         # Initial configuration: root pose per character; dropped characters get a random pose.
         q = physics.joint_q.numpy().reshape(n, CrowdModel.coord_count)
@@ -316,7 +337,9 @@ def _mass_properties(layout) -> list[tuple[float, tuple, np.ndarray]]:
     """(mass, com, inertia about com) of each body's shape, computed with newton's own shape formulas."""
     out = []
     for shape in layout.shapes:
-        kind = {"box": newton.GeoType.BOX, "capsule": newton.GeoType.CAPSULE, "sphere": newton.GeoType.SPHERE}[shape.kind]
+        kind = {"box": newton.GeoType.BOX, "capsule": newton.GeoType.CAPSULE, "sphere": newton.GeoType.SPHERE}[
+            shape.kind
+        ]
         m, _, inertia = compute_inertia_shape(kind, wp.vec3(*shape.size), None, shape.density)
         out.append((float(m), shape.center, inertia, kind))
     return out

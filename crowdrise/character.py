@@ -118,7 +118,7 @@ def add_character_articulation(
             )
         )
     builder.add_articulation(joints, label=label)
-    index = {n: s for n, s in zip(BODY_NAMES, shapes, strict=True)}
+    index = dict(zip(BODY_NAMES, shapes, strict=True))
     for a, b in _FILTERED_PAIRS:
         builder.add_shape_collision_filter_pair(index[a], index[b])
     return bodies[0]

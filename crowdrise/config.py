@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["DetectionConfig", "DriveConfig", "PhysicsConfig", "SOLVERS"]
+__all__ = ["SOLVERS", "DetectionConfig", "DriveConfig", "PhysicsConfig"]
 
 SOLVERS = ("xpbd", "mujoco")
 """Physics solvers crowdrise can step with."""

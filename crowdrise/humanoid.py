@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -47,7 +48,7 @@ class Morphology:
     strength: float = 1.0
     """Torque limits relative to the mass-scaled nominal human strength. 0.3–3."""
 
-    RANGES = {
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "height": (0.5, 2.5),
         "mass": (10.0, 250.0),
         "leg_scale": (0.7, 1.4),
@@ -186,7 +187,7 @@ _NOMINAL_TORQUE = {
 
 
 def _torque_group(dof_name: str) -> str:
-    return dof_name.split("_")[0]
+    return dof_name.split("_", maxsplit=1)[0]
 
 
 @dataclass(frozen=True)
@@ -333,9 +334,21 @@ def character_layout(morph: Morphology) -> CharacterLayout:
 
     pelvis_hz = 0.5 * (lumbar_z - hip_z) + 0.02 * H
     geometry = {
-        "pelvis": ("box", (0.0, 0.0, 0.5 * (lumbar_z - hip_z) - 0.02 * H), (0.06 * H * g, 0.085 * H * min(g, 1.3), pelvis_hz)),
-        "abdomen": ("box", (0.0, 0.0, 0.5 * (thorax_z - lumbar_z)), (0.055 * H * g, 0.08 * H * min(g, 1.3), 0.5 * (thorax_z - lumbar_z))),
-        "chest": ("box", (0.0, 0.0, 0.5 * (shoulder_level - thorax_z)), (0.065 * H * g, chest_hy, 0.5 * (shoulder_level - thorax_z))),
+        "pelvis": (
+            "box",
+            (0.0, 0.0, 0.5 * (lumbar_z - hip_z) - 0.02 * H),
+            (0.06 * H * g, 0.085 * H * min(g, 1.3), pelvis_hz),
+        ),
+        "abdomen": (
+            "box",
+            (0.0, 0.0, 0.5 * (thorax_z - lumbar_z)),
+            (0.055 * H * g, 0.08 * H * min(g, 1.3), 0.5 * (thorax_z - lumbar_z)),
+        ),
+        "chest": (
+            "box",
+            (0.0, 0.0, 0.5 * (shoulder_level - thorax_z)),
+            (0.065 * H * g, chest_hy, 0.5 * (shoulder_level - thorax_z)),
+        ),
         "head": ("sphere", (0.01 * H, 0.0, head_len - r_head), (r_head, 0.0, 0.0)),
         "upper_arm_l": capsule_down(upper_arm_len, r_upper_arm),
         "forearm_l": capsule_down(forearm_len, r_forearm),

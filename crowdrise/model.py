@@ -190,7 +190,17 @@ class CrowdState:
     def assign(self, other: CrowdState):
         """Copies ``other`` into this state."""
         self.physics.assign(other.physics)
-        for name in ("time", "phase", "phase_time", "rest_timer", "com", "com_vel", "tilt", "support_distance", "metrics"):
+        for name in (
+            "time",
+            "phase",
+            "phase_time",
+            "rest_timer",
+            "com",
+            "com_vel",
+            "tilt",
+            "support_distance",
+            "metrics",
+        ):
             wp.copy(getattr(self, name), getattr(other, name))
 
 

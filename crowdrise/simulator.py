@@ -95,7 +95,7 @@ class CrowdSimulator:
 
     def run(self, seconds: float, *, callback=None):
         """Runs for ``seconds``; ``callback(sim)`` is called after every frame."""
-        frames = int(round(seconds * self.model.physics_config.fps))
+        frames = round(seconds * self.model.physics_config.fps)
         for _ in range(frames):
             self.step_frame()
             if callback is not None:

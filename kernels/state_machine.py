@@ -149,7 +149,7 @@ def _update_characters(
     com_vel = wp.vec3(0.0)
     max_lin = float(0.0)
     max_ang = float(0.0)
-    finite = int(1)
+    finite = 1
     for b in range(BODY_COUNT):
         X = body_q_in[base + b]
         v = body_qd_in[base + b]
@@ -172,9 +172,13 @@ def _update_characters(
     tilt = wp.acos(wp.clamp(up[2], -1.0, 1.0))
 
     pts = mat82()
-    count = int(0)
-    pts, count = foot_corners(body_q_in, base + FOOT_L, body_shape_offset[c, FOOT_L], body_half_extent[c, FOOT_L], pts, count)
-    pts, count = foot_corners(body_q_in, base + FOOT_R, body_shape_offset[c, FOOT_R], body_half_extent[c, FOOT_R], pts, count)
+    count = 0
+    pts, count = foot_corners(
+        body_q_in, base + FOOT_L, body_shape_offset[c, FOOT_L], body_half_extent[c, FOOT_L], pts, count
+    )
+    pts, count = foot_corners(
+        body_q_in, base + FOOT_R, body_shape_offset[c, FOOT_R], body_half_extent[c, FOOT_R], pts, count
+    )
     support = hull_distance(pts, count, com[0], com[1])
 
     # ---- transitions
@@ -240,7 +244,10 @@ def _update_characters(
     if new_phase == STANDING:
         fwd = heading_of(wp.transform_get_rotation(body_q_in[base + PELVIS]))
         left = wp.vec3(-fwd[1], fwd[0], 0.0)
-        foot_mid = 0.5 * (wp.transform_get_translation(body_q_in[base + FOOT_L]) + wp.transform_get_translation(body_q_in[base + FOOT_R]))
+        foot_mid = 0.5 * (
+            wp.transform_get_translation(body_q_in[base + FOOT_L])
+            + wp.transform_get_translation(body_q_in[base + FOOT_R])
+        )
         # Feet origins are the ankles; the sole centre is a quarter foot ahead of them.
         foot_mid += fwd * body_shape_offset[c, FOOT_L][0]
         e = com - foot_mid
@@ -261,8 +268,20 @@ def _update_characters(
         elif k == ANKLE_INVERT_R:
             desired = -roll
         r = _set_target(
-            c, k, desired, tone, joint_q_in, joint_qd_in, dof_kp, dof_kd, dof_torque_limit, dof_lower, dof_upper,
-            joint_f_out, dof_target_out, dof_torque_out,
+            c,
+            k,
+            desired,
+            tone,
+            joint_q_in,
+            joint_qd_in,
+            dof_kp,
+            dof_kd,
+            dof_torque_limit,
+            dof_lower,
+            dof_upper,
+            joint_f_out,
+            dof_target_out,
+            dof_torque_out,
         )
         peak = wp.max(peak, r)
     metrics_out[c, M_PEAK_TORQUE] = wp.max(metrics_out[c, M_PEAK_TORQUE], peak)

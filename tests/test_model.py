@@ -47,7 +47,9 @@ def test_model_mass_and_inertia_match_shapes():
         z = np.zeros(lay.dof_count)
         add_character_articulation(ref, lay, material=ContactMaterial(), drive_ke=z, drive_kd=z)
         np.testing.assert_allclose(mass[i], np.array(ref.body_mass), rtol=1e-5)
-        np.testing.assert_allclose(inertia[i], np.array([np.array(I).reshape(3, 3) for I in ref.body_inertia]), rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(
+            inertia[i], np.array([np.array(I).reshape(3, 3) for I in ref.body_inertia]), rtol=1e-4, atol=1e-7
+        )
         # a box's inertia about its long axis is the smallest: sanity of the shape-consistent tensor
         I_pelvis = inertia[i, 0]
         assert np.all(np.linalg.eigvalsh(I_pelvis) > 0)
@@ -82,7 +84,9 @@ def test_build_1024_characters_fast():
     builder.add_character_grid(
         1024,
         spacing=1.5,
-        morphologies=lambda rng, i: cr.Morphology(height=float(rng.uniform(1.4, 2.0)), mass=float(rng.uniform(45, 110))),
+        morphologies=lambda rng, i: cr.Morphology(
+            height=float(rng.uniform(1.4, 2.0)), mass=float(rng.uniform(45, 110))
+        ),
     )
     model = builder.finalize(device="cpu")
     elapsed = time.perf_counter() - t0
