@@ -70,7 +70,7 @@ def hull_distance(pts: mat82, count: int, px: float, py: float):
     if count == 1:
         return wp.sqrt((px - pts[0, 0]) ** 2.0 + (py - pts[0, 1]) ** 2.0)
     best = float(-1.0e6)
-    found = 0
+    found = int(0)
     for i in range(count):
         for j in range(i + 1, count):
             ex = pts[j, 0] - pts[i, 0]
@@ -79,8 +79,8 @@ def hull_distance(pts: mat82, count: int, px: float, py: float):
             if length > 1.0e-4:
                 nx = ey / length
                 ny = -ex / length
-                pos = 0
-                neg = 0
+                pos = int(0)
+                neg = int(0)
                 for k in range(count):
                     s = (pts[k, 0] - pts[i, 0]) * nx + (pts[k, 1] - pts[i, 1]) * ny
                     if s > 1.0e-4:

@@ -149,7 +149,7 @@ def _update_characters(
     com_vel = wp.vec3(0.0)
     max_lin = float(0.0)
     max_ang = float(0.0)
-    finite = 1
+    finite = int(1)
     for b in range(BODY_COUNT):
         X = body_q_in[base + b]
         v = body_qd_in[base + b]
@@ -172,7 +172,7 @@ def _update_characters(
     tilt = wp.acos(wp.clamp(up[2], -1.0, 1.0))
 
     pts = mat82()
-    count = 0
+    count = int(0)
     pts, count = foot_corners(
         body_q_in, base + FOOT_L, body_shape_offset[c, FOOT_L], body_half_extent[c, FOOT_L], pts, count
     )
