@@ -357,16 +357,16 @@ class UsdWriter:
         return root
 
     # ------------------------------------------------------------------ samples
-    def _write_pose(self, c: int, frame: int, q: np.ndarray):
+    def _write_pose(self, c: int, frame: int, q: np.ndarray, local: tuple | None = None):
         layer = self._layer
         t = float(frame)
         if self.layout == "skel":
             from pxr import Vt
 
-            local_t, local_r = joint_local_transforms(q)
+            local_t, local_r = local if local is not None else joint_local_transforms(q)
             tr_path, rot_path = self._pose_paths[c]
-            layer.SetTimeSample(tr_path, t, Vt.Vec3fArray.FromNumpy(local_t.astype(np.float32)))
-            layer.SetTimeSample(rot_path, t, Vt.QuatfArray.FromNumpy(local_r.astype(np.float32)))
+            layer.SetTimeSample(tr_path, t, Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(local_t, dtype=np.float32)))
+            layer.SetTimeSample(rot_path, t, Vt.QuatfArray.FromNumpy(np.ascontiguousarray(local_r, dtype=np.float32)))
         else:
             from pxr import Gf
 
@@ -403,6 +403,8 @@ class UsdWriter:
         xy = body_q[..., 0:2].reshape(-1, 2)
         self._lo = np.minimum(self._lo, xy.min(axis=0))
         self._hi = np.maximum(self._hi, xy.max(axis=0))
+        # Joint-local transforms for the whole chunk at once (skel layout).
+        local_t, local_r = joint_local_transforms(body_q) if self.layout == "skel" else (None, None)
         with Sdf.ChangeBlock():
             for k, f in enumerate(frames):
                 q = body_q[k]
@@ -411,7 +413,8 @@ class UsdWriter:
                 for c in np.flatnonzero(write):
                     if self._prev_frame[c] > self._last_frame[c]:
                         self._write_pose(c, int(self._prev_frame[c]), self._prev_q[c])
-                    self._write_pose(c, int(f), q[c])
+                    local = None if local_t is None else (local_t[k, c], local_r[k, c])
+                    self._write_pose(c, int(f), q[c], local)
                     self._last_q[c] = q[c]
                     self._last_frame[c] = f
                 self._prev_q[:] = q
