@@ -14,6 +14,7 @@ import warp as wp
 
 import crowdrise as cr
 from crowdrise.kernels import apply_events, update_characters
+from crowdrise.measure import lowest_point
 from crowdrise.model import RisePhase
 
 FPS = 60.0
@@ -23,36 +24,6 @@ STAND = 0  # standing, unperturbed
 DROP = 1  # dropped from 1.2 m in a random pose
 PUSH = 2  # standing, pushed at the chest at 0.5 s
 RING = list(range(3, 9))  # a ring of six around a blast at 1.0 s
-
-
-def lowest_point(body_q: np.ndarray, layout) -> float:
-    """Lowest point of all of a character's shapes [m] (for ground penetration)."""
-    low = np.inf
-    for b, shape in enumerate(layout.shapes):
-        p = body_q[b, :3]
-        q = body_q[b, 3:]  # x, y, z, w
-        rot = _quat_matrix(q)
-        c = p + rot @ np.asarray(shape.center)
-        if shape.kind == "sphere":
-            low = min(low, c[2] - shape.size[0])
-        elif shape.kind == "capsule":
-            axis = rot[:, 2]
-            low = min(low, c[2] - abs(axis[2]) * shape.size[1] - shape.size[0])
-        else:
-            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * shape.size
-            low = min(low, (c + corners @ rot.T)[:, 2].min())
-    return float(low)
-
-
-def _quat_matrix(q):
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 @pytest.fixture(scope="module")
