@@ -67,12 +67,16 @@ def character_records(
         final_phase: Phase per character at the end (optional), reported by name.
 
     ``success`` is ``True`` if a fallen character stood back up, ``False`` if it fell and did not, ``None`` if it
-    never fell. ``time_to_rest = time_rested - time_fallen``, ``time_to_stand = time_stood - time_fallen``.
+    never fell (dropped characters, starting in ``FALLING``, fell at t = 0).
+    ``time_to_rest = time_rested - time_fallen``, ``time_to_stand = time_stood - time_fallen``.
     """
     records = []
+    initial = getattr(model, "initial_phase", None)
     for c in range(model.character_count):
         morph = model.morphologies[c]
         fallen = _value(metrics, "time_fallen", c)
+        if fallen is None and initial is not None and int(initial[c]) == RisePhase.FALLING:
+            fallen = 0.0  # dropped characters start falling at t = 0 without a fall event
         rested = _value(metrics, "time_rested", c)
         stood = _value(metrics, "time_stood", c)
         if stood is not None and fallen is not None and stood < fallen:
