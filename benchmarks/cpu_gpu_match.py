@@ -21,7 +21,7 @@ import crowdrise as cr
 def build(device: str):
     builder = cr.CrowdBuilder(seed=3)
     builder.add_character(position=(0.0, 0.0))
-    builder.add_character(position=(6.0, 0.0), drop_height=1.2, seed=11)
+    builder.add_character(position=(6.0, 0.0), drop_height=0.5, seed=11)
     builder.add_character(position=(12.0, 0.0))
     builder.add_push(time=0.5, force=(450.0, 0.0, 0.0), duration=0.2, character=2, body="chest")
     for k in range(6):

@@ -38,7 +38,7 @@ def stand_drift(solver, device, shared):
 
 
 def drop(solver, device, shared):
-    model, sim = _sim(solver, device, shared, lambda b: b.add_character(drop_height=1.2, seed=11))
+    model, sim = _sim(solver, device, shared, lambda b: b.add_character(drop_height=0.5, seed=11))
     lows = []
     for _ in range(180):
         sim.step_frame()

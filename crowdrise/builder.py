@@ -29,8 +29,8 @@ class CharacterSpec:
     heading: float
     """Facing direction, radians about +Z from +X."""
     drop_height: float | None
-    """None: start standing. Otherwise drop the character from this pelvis height [m] in a random
-    orientation and pose, so it lands in a random fallen configuration."""
+    """None: start standing. Otherwise drop the character in a random orientation and pose with its lowest
+    point this high above the ground [m], so it lands in a random fallen configuration."""
     seed: int
     """Seed of the random drop pose."""
 
@@ -97,11 +97,12 @@ class CrowdBuilder:
             morphology: Body proportions (default: the 1.75 m, 70 kg average adult).
             position: Ground position [m].
             heading: Facing direction [rad about +Z].
-            drop_height: If given, spawn in a random orientation and pose this high [m] and let it fall.
+            drop_height: If given, spawn in a random orientation and pose with the lowest point this high above
+                the ground [m] and let it fall. 0.02–10.
             seed: Seed of the random drop pose (default: drawn from the builder's generator).
         """
-        if drop_height is not None and not (0.2 <= drop_height <= 10.0):
-            raise ValueError(f"drop_height = {drop_height} m is outside [0.2, 10]")
+        if drop_height is not None and not (0.02 <= drop_height <= 10.0):
+            raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
         spec = CharacterSpec(
             morphology or Morphology(),
             (float(position[0]), float(position[1])),
@@ -303,6 +304,17 @@ class CrowdBuilder:
             q[i, 0:3] = (spec.position[0], spec.position[1], z)
             q[i, 3:7] = rot
         physics.joint_q.assign(q.reshape(-1))
+        dropped = [i for i, spec in enumerate(self.characters) if spec.drop_height is not None]
+        if dropped:
+            # drop_height is the clearance of the lowest point: lift each dropped character to it.
+            from .measure import lowest_point
+
+            state = physics.state()
+            newton.eval_fk(physics, physics.joint_q, physics.joint_qd, state)
+            body_q = state.body_q.numpy().reshape(n, CrowdModel.body_count, 7)
+            for i in dropped:
+                q[i, 2] += self.characters[i].drop_height - lowest_point(body_q[i], layouts[i])
+            physics.joint_q.assign(q.reshape(-1))
         model.initial_phase = phase
 
         ev = self.events

@@ -184,7 +184,9 @@ class CrowdState:
         self.support_distance = wp.zeros(n, dtype=float, device=dev)
         """Signed distance of the CoM projection outside the feet support polygon [m] (negative inside;
         large positive when no foot touches the ground), shape (character_count,)."""
-        self.metrics = wp.array(np.tile(_metric_init(), (n, 1)), dtype=float, device=dev)
+        metrics = np.tile(_metric_init(), (n, 1))
+        metrics[model.initial_phase == int(RisePhase.FALLING), METRIC_NAMES.index("time_fallen")] = 0.0
+        self.metrics = wp.array(metrics, dtype=float, device=dev)
         """Per-character metrics, columns :data:`METRIC_NAMES`, shape (character_count, len(METRIC_NAMES))."""
 
     def assign(self, other: CrowdState):

@@ -117,7 +117,7 @@ def _drop_run(count: int, frames: int, *, shared: bool, seed: int = 5) -> np.nda
     for i in range(count):
         # separate worlds: all at the origin (identical inputs); shared world: 3 m apart
         pos = (3.0 * i, 0.0) if shared else (0.0, 0.0)
-        builder.add_character(cr.Morphology(height=1.6, mass=60.0), position=pos, drop_height=1.0, seed=seed)
+        builder.add_character(cr.Morphology(height=1.6, mass=60.0), position=pos, drop_height=0.4, seed=seed)
     builder.add_push(time=0.05, force=(0.0, 300.0, 0.0), duration=0.1, body="pelvis")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
