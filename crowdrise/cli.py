@@ -1,0 +1,309 @@
+"""Command line: ``crowdrise run | scenes | validate``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from .scene import SceneError, build_scene, load_scene, scene_names
+
+__all__ = ["main"]
+
+_EPILOG = """\
+examples:
+  crowdrise run                              run the default plaza scene, outputs in runs/plaza/
+  crowdrise run stadium --device cuda        a packaged scene on the GPU
+  crowdrise run my_scene.toml --out out/     a scene file of your own
+  crowdrise run plaza --characters 8 --seconds 2 --no-preview
+  crowdrise scenes                           list the packaged scenes
+  crowdrise validate my_scene.toml           check a scene file without running it
+
+Copy a packaged scene (crowdrise/scenes/*.toml, every key commented) to start your own.
+"""
+
+
+class CliError(Exception):
+    """A user-facing error: printed as ``crowdrise: error: <message>``, exit code 2."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="crowdrise",
+        description="Simulate crowds of physically simulated humanoids that fall (pushes, trips, blasts) and "
+        "settle, and export USD, preview images/video and per-character metrics.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    run = sub.add_parser(
+        "run",
+        help="simulate a scene and write its outputs",
+        description="Simulate a scene (a packaged scene name or a TOML file; default: plaza) and write crowd.usd, "
+        "preview PNG/MP4, metrics.json/.csv and plots into the output directory.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("scene", nargs="?", default="plaza", help="packaged scene name or .toml file (default: plaza)")
+    run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scene>)")
+    run.add_argument("--device", default="cpu", help="Warp device: cpu, cuda, cuda:N (default: cpu)")
+    run.add_argument("--characters", type=int, metavar="N", help="override the scene's character count")
+    run.add_argument("--seconds", type=float, metavar="T", help="override the simulated duration [s]")
+    run.add_argument("--seed", type=int, metavar="S", help="override the scene's seed")
+    run.add_argument("--solver", metavar="NAME", help="override the physics solver (xpbd, mujoco)")
+    run.add_argument("--usd-layout", choices=("skel", "rigid"), help="USD layout (default: the scene's)")
+    run.add_argument("--no-preview", action="store_true", help="skip the preview rendering")
+    run.add_argument("--no-usd", action="store_true", help="skip the USD export")
+    sub.add_parser("scenes", help="list the packaged scenes", description="List the packaged scenes.")
+    val = sub.add_parser(
+        "validate",
+        help="validate a scene file and print a summary",
+        description="Validate a scene file (or packaged scene name); exit code 2 on error.",
+    )
+    val.add_argument("file", help="scene .toml file or packaged scene name")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``crowdrise`` command; returns the exit code."""
+    import warp as wp
+
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no init banner / module load lines
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "scenes":
+            return _cmd_scenes()
+        if args.command == "validate":
+            return _cmd_validate(args)
+        if args.command == "run":
+            return _cmd_run(args)
+        parser.print_help()
+        return 2
+    except (CliError, SceneError) as e:
+        print(f"crowdrise: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ncrowdrise: interrupted", file=sys.stderr)
+        return 130
+
+
+# ---------------------------------------------------------------------------------------------- scenes / validate
+def _cmd_scenes() -> int:
+    names = scene_names()
+    width = max(len(n) for n in names)
+    for n in names:
+        s = load_scene(n)
+        print(f"{n:<{width}}  {s.description}")
+    return 0
+
+
+def _scene_summary(s) -> str:
+    ch = s.characters
+    lines = [
+        f"scene        {s.name}: {s.description}" if s.description else f"scene        {s.name}",
+        f"file         {s.path}",
+        f"duration     {s.duration:g} s at {s.physics.fps:g} fps, {s.physics.substeps} substeps, solver "
+        f"{s.physics.solver}",
+        f"characters   {ch.count} ({ch.layout}), height {ch.height[0]:g}–{ch.height[1]:g} m, mass "
+        f"{ch.mass[0]:g}–{ch.mass[1]:g} kg, {ch.fallen_fraction:.0%} dropped",
+        f"events       {len(s.events)}"
+        + ("" if not s.events else ": " + ", ".join(f"{e.kind} at {e.time:g} s" for e in s.events)),
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_validate(args) -> int:
+    s = load_scene(args.file)
+    print(f"{args.file}: valid")
+    print(_scene_summary(s))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- run
+def _check_out_dir(out: Path):
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"cannot create output directory {out}: {e.strerror or e}") from None
+    probe = out / f".crowdrise-write-test-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise CliError(f"output directory {out} is not writable: {e.strerror or e}") from None
+
+
+def _check_device(name: str):
+    import warp as wp
+
+    try:
+        return wp.get_device(name)
+    except Exception as e:
+        available = ", ".join(str(d) for d in wp.get_devices())
+        raise CliError(f"device {name!r} is not available ({e}); available devices: {available}") from None
+
+
+_DOWN = ("FALLING", "SETTLING", "RESTING", "ROLLING", "CRAWLING", "LIFTING")
+
+
+def _progress(sim, frames_done: int, frames: int, t0: float, total_s: float):
+    c = sim.phase_counts()
+    wall = time.perf_counter() - t0
+    fps = frames_done / wall if wall > 0 else 0.0
+    down = sum(c.get(k, 0) for k in _DOWN)
+    quarantined = c.get("QUARANTINED", 0)
+    msg = (
+        f"\r  t = {sim.time:6.2f} / {total_s:.2f} s  {100 * frames_done / frames:5.1f}%  {fps:6.1f} frames/s  "
+        f"standing {c.get('STANDING', 0):>5}  down {down:>5}"
+    )
+    if quarantined:
+        msg += f"  quarantined {quarantined}"
+    sys.stderr.write(msg + "  ")
+    sys.stderr.flush()
+
+
+def _cmd_run(args) -> int:
+    # ---- every check before the long work
+    scene = load_scene(args.scene)
+    if args.characters is not None and not 1 <= args.characters <= 100_000:
+        raise CliError(f"--characters {args.characters}: expected 1–100000")
+    seconds = scene.duration if args.seconds is None else args.seconds
+    if not (math.isfinite(seconds) and 0 < seconds <= 3600):
+        raise CliError(f"--seconds {args.seconds:g}: expected a duration within (0, 3600] s")
+    from .config import SOLVERS
+
+    if args.solver is not None and args.solver not in SOLVERS:
+        raise CliError(f"--solver {args.solver!r}: allowed: {', '.join(SOLVERS)}")
+    out = Path(args.out) if args.out else Path("runs") / scene.name
+    _check_out_dir(out)
+    device = _check_device(args.device)
+    want_usd = scene.output.usd and not args.no_usd
+    want_preview = scene.output.preview and not args.no_preview
+    layout = args.usd_layout or scene.output.usd_layout
+
+    t_start = time.perf_counter()
+    print(f"crowdrise: {scene.name} on {device}, output in {out}/", file=sys.stderr)
+    try:
+        model = build_scene(scene, device=str(device), characters=args.characters, seed=args.seed, solver=args.solver)
+    except ValueError as e:
+        raise CliError(f"cannot build scene {scene.name}: {e}") from None
+
+    from .recorder import FrameRecorder, PhaseHistory
+    from .simulator import CrowdSimulator
+
+    sim = CrowdSimulator(model)
+    fps = model.physics_config.fps
+    frames = max(1, round(seconds * fps))
+    sinks = []
+    usd = prev = None
+    if want_usd:
+        from .export_usd import UsdWriter
+
+        usd = UsdWriter(out / "crowd.usd", model, layout=layout)
+        sinks.append(usd)
+    if want_preview:
+        from .preview import PreviewWriter
+
+        o = scene.output
+        prev = PreviewWriter(
+            model,
+            out,
+            png_every=o.png_every if o.png_every > 0 else None,
+            video_fps=30.0 if o.video else None,
+            gif_fps=10.0 if o.gif else None,
+            png_times=[frames / fps],  # always a key frame of the final state
+        )
+        sinks.append(prev)
+    hist = PhaseHistory()
+    sinks.append(hist)
+    rec = FrameRecorder(model, sim, chunk_frames=64, sinks=sinks)
+    written: dict[str, Path] = {}
+    t_sim = time.perf_counter()
+    try:
+        last = 0.0
+        rec.record()  # frame 0: the initial state
+        for f in range(frames):
+            sim.step_frame()
+            rec.record()
+            now = time.perf_counter()
+            if now - last >= 0.5 or f == frames - 1:
+                last = now
+                _progress(sim, f + 1, frames, t_sim, frames / fps)
+        sys.stderr.write("\n")
+        rec.flush()
+        metrics = sim.metrics()
+        if usd is not None:
+            usd.finish(metrics)
+            written["usd"] = out / "crowd.usd"
+        if prev is not None:
+            written.update(prev.finish())
+            if prev.pngs:
+                written["png"] = prev.pngs[0].parent / f"preview_*.png ({len(prev.pngs)})"
+        final_phase = sim.phases()
+        if scene.output.metrics:
+            from .plots import plot_phase_timeline, plot_success_by_height, plot_time_to_stand
+            from .report import write_metrics
+
+            extra = {"scene": scene.name, "seed": scene.seed if args.seed is None else args.seed, "duration": sim.time}
+            written["json"], written["csv"] = write_metrics(out, model, metrics, extra, final_phase=final_phase)
+            written["timeline"] = plot_phase_timeline(out / "timeline.png", hist.phases, hist.frames / fps)
+            written["time_to_stand"] = plot_time_to_stand(out / "time_to_stand.png", metrics)
+            written["success_by_height"] = plot_success_by_height(
+                out / "success_by_height.png", metrics, model.morphologies
+            )
+    except BaseException:
+        sys.stderr.write("\n")
+        if usd is not None:
+            usd.abort()
+        if prev is not None:
+            prev.abort()
+        raise
+    wall = time.perf_counter() - t_start
+    _print_summary(model, metrics, final_phase, wall, time.perf_counter() - t_sim, frames, written)
+    return 0
+
+
+def _print_summary(model, metrics, final_phase, wall, sim_wall, frames, written):
+    import numpy as np
+
+    from .model import RisePhase
+
+    n = model.character_count
+    fallen_t = np.asarray(metrics["time_fallen"])
+    fallen = int(((fallen_t >= 0) | (np.asarray(model.initial_phase) == int(RisePhase.FALLING))).sum())
+    ph = np.asarray(final_phase)
+    at_rest = int((ph == int(RisePhase.RESTING)).sum())
+    standing = int((ph == int(RisePhase.STANDING)).sum())
+    stood = int((np.asarray(metrics["time_stood"]) >= 0).sum())
+    quarantined = int((ph == int(RisePhase.QUARANTINED)).sum())
+    rows = [
+        ("characters", f"{n}"),
+        ("fallen", f"{fallen}"),
+        ("at rest", f"{at_rest}"),
+        ("standing", f"{standing}"),
+    ]
+    if quarantined:
+        rows.append(("quarantined", f"{quarantined}"))
+    rows += [
+        ("wall time", f"{wall:.1f} s ({frames / sim_wall:.1f} frames/s simulating and recording)"),
+    ]
+    for i, path in enumerate(written.values()):
+        rows.append(("output files" if i == 0 else "", str(path)))
+    width = max(len(k) for k, _ in rows)
+    print()
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    if not getattr(model, "rise_enabled", False) and stood == 0:
+        print(
+            "\n  note: the rise controller has not landed yet; this run simulates the fall and the settle only, "
+            "so no character stood back up."
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
