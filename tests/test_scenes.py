@@ -1,0 +1,132 @@
+"""Scene files: every packaged scene validates, builds and steps; bad input gives one SceneError naming the key."""
+
+import dataclasses
+
+import pytest
+
+from crowdrise.scene import SceneError, build_scene, load_scene, scene_names
+from crowdrise.simulator import CrowdSimulator
+
+BASE = """
+name = "t"
+duration = 2.0
+[characters]
+count = 4
+layout = "grid"
+"""
+
+
+def write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_packaged_scenes_listed():
+    assert {"plaza", "stadium", "variety"} <= set(scene_names())
+
+
+@pytest.mark.parametrize("name", scene_names())
+def test_packaged_scene_loads(name):
+    s = load_scene(name)
+    assert s.name == name
+    assert s.description
+    assert s.characters.count >= 1
+    assert s.physics.substeps % 2 == 0
+    assert all(e.time <= s.duration for e in s.events)
+
+
+@pytest.mark.parametrize("name", scene_names())
+def test_packaged_scene_builds_and_steps(name):
+    s = load_scene(name)
+    model = build_scene(s, device="cpu", characters=4)
+    assert model.character_count == 4
+    sim = CrowdSimulator(model)
+    for _ in range(3):
+        sim.step_frame()
+    assert sum(sim.phase_counts().values()) == 4
+
+
+def test_load_by_path_and_fallen_fraction(tmp_path):
+    p = write(tmp_path, BASE + "fallen_fraction = 0.5\nheight = [1.5, 1.9]\n")
+    s = load_scene(p)
+    assert s.name == "t" and s.characters.height == (1.5, 1.9)
+    model = build_scene(s, device="cpu", seed=3)
+    assert sum(int(x) == 2 for x in model.initial_phase) == 2  # two of four dropped (FALLING)
+    assert all(1.5 <= m.height <= 1.9 for m in model.morphologies)
+
+
+def test_defaults_match_configs(tmp_path):
+    s = load_scene(write(tmp_path, BASE))
+    from crowdrise.config import PhysicsConfig
+
+    assert s.physics == PhysicsConfig()
+    assert dataclasses.is_dataclass(s.output) and s.output.usd
+
+
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        ("colour = 3\n", "characters.colour"),
+        ("[physics]\nfoo = 1\n", "physics.foo"),
+        ("[physics]\nsubsteps = 7\n", "physics.substeps"),
+        ("[physics]\nfps = 500\n", "physics.fps"),
+        ('[physics]\nsolver = "bullet"\n', "physics.solver"),
+        ("[physics]\nfriction = 0.1\n", "physics.friction"),
+        ('[physics]\niterations = "4"\n', "physics.iterations"),
+        ('[[events]]\nkind = "push"\ntime = 5.0\n', "events[0].time"),
+        ('[[events]]\nkind = "push"\ntime = 0.5\nbody = "tail"\n', "events[0].body"),
+        ('[[events]]\nkind = "push"\ntime = 0.5\nduration = -1.0\n', "events[0].duration"),
+        ('[[events]]\nkind = "kick"\ntime = 0.5\n', "events[0].kind"),
+        ('[[events]]\nkind = "push"\ntime = 0.5\ncharacter = 9\n', "events[0].character"),
+        ('[[events]]\nkind = "trip"\ntime = 0.5\nbody = "chest"\n', "events[0].body"),
+        ('[output]\nusd_layout = "flat"\n', "output.usd_layout"),
+    ],
+)
+def test_bad_values_name_the_key(tmp_path, extra, key):
+    with pytest.raises(SceneError) as e:
+        load_scene(write(tmp_path, BASE + extra))
+    msg = str(e.value)
+    assert key in msg and "s.toml" in msg
+    assert "\n" not in msg
+
+
+@pytest.mark.parametrize(
+    "chars, key",
+    [
+        ("count = -3", "characters.count"),
+        ("count = 0", "characters.count"),
+        ("height = [0.2, 1.8]", "characters.height"),
+        ("height = [1.9, 1.6]", "characters.height"),
+        ("mass = 400", "characters.mass"),
+        ('layout = "spiral"', "characters.layout"),
+        ("fallen_fraction = 1.5", "characters.fallen_fraction"),
+    ],
+)
+def test_bad_characters(tmp_path, chars, key):
+    text = f'name = "t"\nduration = 2.0\n[characters]\n{chars}\n'
+    with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+        load_scene(write(tmp_path, text))
+
+
+def test_negative_duration_and_unknown_top_key(tmp_path):
+    with pytest.raises(SceneError, match="duration = -1"):
+        load_scene(write(tmp_path, "duration = -1.0\n"))
+    with pytest.raises(SceneError, match="durration"):
+        load_scene(write(tmp_path, "durration = 1.0\n"))
+
+
+def test_malformed_toml(tmp_path):
+    with pytest.raises(SceneError, match="invalid TOML"):
+        load_scene(write(tmp_path, "[characters\ncount = 3\n"))
+
+
+def test_missing_scene():
+    with pytest.raises(SceneError, match="packaged scenes"):
+        load_scene("no_such_scene")
+
+
+def test_build_overrides(tmp_path):
+    s = load_scene(write(tmp_path, BASE))
+    with pytest.raises(SceneError, match="solver"):
+        build_scene(s, device="cpu", solver="bullet")
