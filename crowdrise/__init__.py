@@ -4,7 +4,7 @@ Implements Ben Kenwright's *Real-Time Character Rise Motions* for many character
 """
 
 from .builder import CrowdBuilder
-from .config import DetectionConfig, DriveConfig, PhysicsConfig
+from .config import DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import BODY_NAMES, DOF_NAMES, Morphology, character_layout
 from .model import METRIC_NAMES, CrowdControl, CrowdModel, CrowdState, EventKind, RisePhase
 from .simulator import CrowdSimulator
@@ -26,5 +26,6 @@ __all__ = [
     "Morphology",
     "PhysicsConfig",
     "RisePhase",
+    "RiseStyle",
     "character_layout",
 ]

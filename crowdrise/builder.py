@@ -12,7 +12,7 @@ from newton._src.geometry.utils import compute_shape_radius
 from newton.geometry import compute_inertia_shape
 
 from .character import ContactMaterial, add_character_articulation
-from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig
+from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import Morphology, character_layout
 from .model import CrowdModel, EventKind, RisePhase
 
@@ -33,6 +33,11 @@ class CharacterSpec:
     point this high above the ground [m], so it lands in a random fallen configuration."""
     seed: int
     """Seed of the random drop pose."""
+    style: RiseStyle | None = None
+    """Rise style of this character (None: the builder's)."""
+    lying: str | None = None
+    """With ``drop_height``: drop lying ``"prone"``, ``"supine"`` or on the ``"side"`` instead of in a random
+    orientation."""
 
 
 @dataclass(frozen=True)
@@ -65,12 +70,21 @@ class CrowdBuilder:
         physics: PhysicsConfig | None = None,
         drive: DriveConfig | None = None,
         detection: DetectionConfig | None = None,
+        style: RiseStyle | None = None,
         *,
         seed: int = 0,
+        rise: bool = False,
+        com_mapping: str = "whole_body",
     ):
         self.physics = physics or PhysicsConfig()
         self.drive = drive or DriveConfig()
         self.detection = detection or DetectionConfig()
+        self.style = style or RiseStyle()
+        # The rise controller is experimental (see README): off unless asked for.
+        self.rise = bool(rise)
+        if com_mapping not in ("hip_midpoint", "whole_body"):
+            raise ValueError(f"com_mapping = {com_mapping!r}; allowed: 'hip_midpoint', 'whole_body'")
+        self.com_mapping = com_mapping
         if self.physics.solver not in SOLVERS:
             raise ValueError(f"physics.solver = {self.physics.solver!r}; allowed: {', '.join(SOLVERS)}")
         self.characters: list[CharacterSpec] = []
@@ -90,6 +104,8 @@ class CrowdBuilder:
         heading: float = 0.0,
         drop_height: float | None = None,
         seed: int | None = None,
+        style: RiseStyle | None = None,
+        lying: str | None = None,
     ) -> int:
         """Adds one character and returns its index.
 
@@ -100,15 +116,21 @@ class CrowdBuilder:
             drop_height: If given, spawn in a random orientation and pose with the lowest point this high above
                 the ground [m] and let it fall. 0.02–10.
             seed: Seed of the random drop pose (default: drawn from the builder's generator).
+            style: Rise style (default: the builder's).
+            lying: Drop lying ``"prone"``, ``"supine"`` or on the ``"side"`` (needs ``drop_height``).
         """
         if drop_height is not None and not (0.02 <= drop_height <= 10.0):
             raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
+        if lying is not None and (lying not in _LYING or drop_height is None):
+            raise ValueError(f"lying = {lying!r} needs a drop_height and one of {', '.join(_LYING)}")
         spec = CharacterSpec(
             morphology or Morphology(),
             (float(position[0]), float(position[1])),
             float(heading),
             drop_height,
             int(self.rng.integers(2**31)) if seed is None else int(seed),
+            style,
+            lying,
         )
         self.characters.append(spec)
         return len(self.characters) - 1
@@ -283,6 +305,9 @@ class CrowdBuilder:
         model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
         model.dof_kp = arr([g[0] for g in gains])
         model.dof_kd = arr([g[1] for g in gains])
+        model.style = arr([(s.style or self.style).values() for s in self.characters])
+        model.rise_enabled = self.rise
+        model.com_mapping = 1 if self.com_mapping == "whole_body" else 0
         model.dof_lower = arr([lay.dof_lower for lay in layouts])
         model.dof_upper = arr([lay.dof_upper for lay in layouts])
         assert physics.body_count == n * CrowdModel.body_count and physics.joint_dof_count == n * CrowdModel.qd_count
@@ -296,10 +321,14 @@ class CrowdBuilder:
                 rot = _quat_about_z(spec.heading)
                 z = lay.stand_pelvis_height
             else:
-                rot = _random_quat(rng)
-                z = spec.drop_height
                 lo, hi = lay.dof_lower, lay.dof_upper
-                q[i, 7:] = np.clip(rng.uniform(lo, hi) * 0.4, lo, hi)
+                if spec.lying is None:
+                    rot = _random_quat(rng)
+                    q[i, 7:] = np.clip(rng.uniform(lo, hi) * 0.4, lo, hi)
+                else:
+                    rot = _lying_quat(spec.lying, spec.heading)
+                    q[i, 7:] = np.clip(rng.uniform(lo, hi) * 0.12, lo, hi)
+                z = spec.drop_height
                 phase[i] = int(RisePhase.FALLING)
             q[i, 0:3] = (spec.position[0], spec.position[1], z)
             q[i, 3:7] = rot
@@ -402,6 +431,29 @@ def _check_time(time: float, duration: float):
 
 def _quat_about_z(angle: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle))
+
+
+_LYING = ("prone", "supine", "side")
+
+
+def _lying_quat(lying: str, heading: float) -> np.ndarray:
+    """Root orientation lying on the ground with the head toward ``heading``: body axes (X belly, Y left,
+    Z head) as columns in world coordinates."""
+    h = np.array([math.cos(heading), math.sin(heading), 0.0])
+    z = np.array([0.0, 0.0, 1.0])
+    Z = h
+    X = {"prone": -z, "supine": z, "side": np.cross(h, z)}[lying]
+    Y = np.cross(Z, X)
+    return _matrix_quat(np.stack([X, Y, Z], axis=1))
+
+
+def _matrix_quat(R: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) quaternion of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0, R[0, 2] - R[2, 0])
+    zq = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0, R[1, 0] - R[0, 1])
+    return np.array([x, y, zq, w])
 
 
 def _random_quat(rng: np.random.Generator) -> np.ndarray:

@@ -72,3 +72,33 @@ class DetectionConfig:
     """…for this long [s] (the paper waits for the character to stop rolling or sliding)."""
     unstable_speed: float = 60.0
     """A body faster than this [m/s], or any non-finite value, quarantines the character."""
+
+
+@dataclass(frozen=True)
+class RiseStyle:
+    """Style of a character's rise (the paper's §5.1 and §9 parameters). Balance constraints always win."""
+
+    rise_speed: float = 0.35
+    """Speed of the low-dimensional model's point mass [m/s]. 0.05–1.5."""
+    com_height: float = 1.0
+    """Height of the point mass while crawling, relative to the default (0.6 × leg length). 0.6–1.3."""
+    leg_extension: float = 1.0
+    """Fraction of the full leg length the telescopic legs may extend to. 0.8–1.0."""
+    arm_extension: float = 1.0
+    """Fraction of the full arm reach the telescopic arms may extend to. 0.7–1.0."""
+    swing_height: float = 0.08
+    """Bézier lift of a swinging hand or foot [m]. 0.02–0.4."""
+    sway: float = 0.04
+    """Amplitude of secondary trunk sway [rad]. 0–0.2."""
+    look_around: float = 0.25
+    """Amplitude of secondary head turning [rad]. 0–0.8."""
+    knee_swivel: float = 0.0
+    """Rotation of the knee plane about the hip–ankle axis (bow-legged > 0) [rad]. -0.6–0.6."""
+    elbow_swivel: float = 0.0
+    """Rotation of the elbow plane about the shoulder–hand axis (elbows out > 0) [rad]. -0.8–0.8."""
+    tired: float = 0.0
+    """Tired / sluggish: slows every rise motion by up to 60 %. 0–1."""
+
+    def values(self) -> tuple[float, ...]:
+        """Field values in :data:`crowdrise.model.STYLE_NAMES` order."""
+        return tuple(float(getattr(self, f)) for f in self.__dataclass_fields__)

@@ -144,7 +144,12 @@ class CrowdModel:
         self.initial_phase: np.ndarray | None = None
         """Phase each character starts in (STANDING, or FALLING for dropped characters), shape (character_count,)."""
         self.rise_enabled = False
-        """Whether resting characters start the rise controller (the rise issue adds it)."""
+        """Whether resting characters start the rise controller (experimental: it does not yet get
+        characters up reliably, so scenes leave it off)."""
+        self.style: wp.array2d[float] | None = None
+        """Per-character style parameters, columns :data:`STYLE_NAMES`, shape (character_count, 10)."""
+        self.com_mapping = 1
+        """How the model's point mass maps onto the body (§5): 0 = hip midpoint (fast), 1 = whole-body CoM."""
 
     @property
     def dt(self) -> float:
@@ -187,6 +192,8 @@ class CrowdState:
         metrics = np.tile(_metric_init(), (n, 1))
         metrics[model.initial_phase == int(RisePhase.FALLING), METRIC_NAMES.index("time_fallen")] = 0.0
         self.metrics = wp.array(metrics, dtype=float, device=dev)
+        self.rise = RiseMemory(model)
+        """Rise-controller memory; :class:`~crowdrise.CrowdSimulator` shares one between its two states."""
         """Per-character metrics, columns :data:`METRIC_NAMES`, shape (character_count, len(METRIC_NAMES))."""
 
     def assign(self, other: CrowdState):
@@ -212,6 +219,57 @@ def _metric_init() -> np.ndarray:
         if name.startswith("time_"):
             init[i] = -1.0
     return init
+
+
+STYLE_NAMES = (
+    "rise_speed",
+    "com_height",
+    "leg_extension",
+    "arm_extension",
+    "swing_height",
+    "sway",
+    "look_around",
+    "knee_swivel",
+    "elbow_swivel",
+    "tired",
+)
+"""Columns of :attr:`CrowdModel.style` (the paper's style parameters, §5.1 and §9)."""
+
+
+class RiseMemory:
+    """Controller memory of the rise state machine, shared by both :class:`CrowdState` buffers.
+
+    Each character's thread reads and writes only its own rows, so updating in place is race-free; the
+    double-buffered phase arrays in :class:`CrowdState` carry the transitions.
+    Limb order: hand_l, hand_r, foot_l, foot_r.
+    """
+
+    def __init__(self, model):
+        n, dev = model.character_count, model.device
+        self.heading = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Horizontal rise direction (pelvis toward head when the rise starts), shape (character_count,)."""
+        self.pelvis_cmd = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Low-dimensional model's point mass (hip midpoint) as commanded [m], shape (character_count,)."""
+        self.pitch_cmd = wp.zeros(n, dtype=float, device=dev)
+        """Commanded trunk pitch from vertical toward the heading [rad], shape (character_count,)."""
+        self.limb_target = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
+        """Contact target of each limb (hand: ground point; foot: ankle) [m], shape (character_count, 4)."""
+        self.limb_from = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
+        """Start of the current Bézier swing [m], shape (character_count, 4)."""
+        self.limb_t = wp.zeros((n, 4), dtype=float, device=dev)
+        """Swing progress in [0, 1], shape (character_count, 4)."""
+        self.limb_mode = wp.zeros((n, 4), dtype=wp.int32, device=dev)
+        """0 free, 1 swinging, 2 planted (a support), shape (character_count, 4)."""
+        self.stage = wp.zeros(n, dtype=wp.int32, device=dev)
+        """Sub-stage within the phase, shape (character_count,)."""
+        self.best = wp.zeros(n, dtype=float, device=dev)
+        """Closest the model got to the feet support region this phase [m], shape (character_count,)."""
+        self.stall = wp.zeros(n, dtype=float, device=dev)
+        """Time without progress toward the feet [s], shape (character_count,)."""
+        self.stood_timer = wp.zeros(n, dtype=float, device=dev)
+        """Time the "stood up" criteria have held [s], shape (character_count,)."""
+        self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)
+        """Side that leads a roll (0 left, 1 right), shape (character_count,)."""
 
 
 class CrowdControl:

@@ -38,6 +38,7 @@ class CrowdSimulator:
         self.model = model
         self.state_0: CrowdState = model.state()
         self.state_1: CrowdState = model.state()
+        self.state_1.rise = self.state_0.rise  # controller memory is shared (updated in place per character)
         self.control = model.control()
         newton.eval_fk(model.physics, model.physics.joint_q, model.physics.joint_qd, self.state_0.physics)
         self.state_1.physics.assign(self.state_0.physics)

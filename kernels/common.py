@@ -27,7 +27,8 @@ QD_COUNT = wp.constant(37)
 CONTACT_HEIGHT = wp.constant(0.025)
 """A foot corner closer than this to the ground [m] counts as touching it."""
 
-mat82 = wp.types.matrix(shape=(8, 2), dtype=wp.float32)
+mat82 = wp.types.matrix(shape=(12, 2), dtype=wp.float32)
+"""Up to 12 ground contact points (8 sole corners, 2 palms) of one character, in the ground plane."""
 
 
 @wp.func
@@ -61,7 +62,7 @@ def foot_corners(
 def hull_distance(pts: mat82, count: int, px: float, py: float):
     """Signed distance [m] of point (px, py) outside the convex hull of ``pts[:count]`` (negative inside).
 
-    O(n^3) over at most 8 points: an edge (i, j) belongs to the hull when every other point lies on one
+    O(n^3) over at most 12 points: an edge (i, j) belongs to the hull when every other point lies on one
     side of it. Outside the hull the largest outward edge distance is returned (exact when the closest
     hull feature is an edge interior, a lower bound near a vertex). Returns 1 when ``count`` is 0.
     """

@@ -1,10 +1,17 @@
-"""Per-character monitor, phase state machine and PD targets: one thread per character.
+"""Per-character monitor, phase state machine, rise controller and PD servos: one thread per character.
 
-The kernel reads the physics state, measures the character (CoM, tilt, support polygon, speeds), does all
-phase transitions and writes the joint-drive targets the solver tracks. It never writes body forces or
-velocities: characters move only through their joint drives.
+The kernel reads the physics state, measures the character (CoM, tilt, support polygons, speeds), does all
+phase transitions, runs the rise controller of the current phase and applies the joint torques. It never
+writes body forces or velocities: characters move only through their joint torques and contacts.
 
-PD servo (paper §6): τ = kp (θ_d − θ) − kd θ'. The spring part is applied here as a joint torque in
+Rise (Kenwright, §4–6): phase 0 (ROLLING) rolls a supine or side-lying body to the front and places the
+hands beside the shoulders; phase 1 (CRAWLING) moves the low-dimensional model's point mass (the hip
+midpoint) toward the feet support region under the telescopic-limb constraints, swinging the free hand on
+a Bézier curve to the side of the body whenever the model can get no closer; phase 2 (LIFTING) releases the
+hands and rises vertically keeping the whole-body CoM over the feet. The model's pose maps onto the body by
+analytic two-link IK (legs, arms) from the commanded pelvis pose; PD servos track the resulting angles.
+
+PD servo (§6): τ = kp (θ_d − θ) − kd θ'. The spring part is applied here as a joint torque in
 ``Control.joint_f``, scaled by a per-phase muscle "tone" and clamped to the character's torque limit; the
 damping part is the solver's joint damping, integrated implicitly so it is stable at any gain. Joint
 torques act equally and oppositely on the two bodies of a joint: they are internal forces.
@@ -23,13 +30,17 @@ from .common import (
     DOF_COUNT,
     FOOT_L,
     FOOT_R,
+    FOREARM_L,
+    FOREARM_R,
     PELVIS,
     QD_COUNT,
+    SHIN_L,
     foot_corners,
     heading_of,
     hull_distance,
     mat82,
 )
+from .rise import ankle_angles, bezier, flat_foot, limb_ik, project_shell, smoothstep, trunk_rotation
 
 # RisePhase values (crowdrise.model.RisePhase), mirrored for kernels.
 STANDING = wp.constant(1)
@@ -37,6 +48,8 @@ FALLING = wp.constant(2)
 SETTLING = wp.constant(3)
 RESTING = wp.constant(4)
 ROLLING = wp.constant(5)
+CRAWLING = wp.constant(6)
+LIFTING = wp.constant(7)
 QUARANTINED = wp.constant(8)
 
 # Metric columns (crowdrise.model.METRIC_NAMES).
@@ -45,21 +58,71 @@ M_TIME_RESTED = wp.constant(1)
 M_TIME_STOOD = wp.constant(2)
 M_ATTEMPTS = wp.constant(3)
 M_PEAK_TORQUE = wp.constant(4)
+M_BALANCED = wp.constant(5)
+M_RISE_TIME = wp.constant(6)
+M_SLIP = wp.constant(7)
 M_LIMIT_TIME = wp.constant(8)
 METRIC_COUNT = wp.constant(9)
 
-# DoF indices used by the standing balance controller (crowdrise.humanoid.DOF_NAMES).
+# Style columns (crowdrise.model.STYLE_NAMES).
+S_SPEED = wp.constant(0)
+S_COM_HEIGHT = wp.constant(1)
+S_LEG_EXT = wp.constant(2)
+S_ARM_EXT = wp.constant(3)
+S_SWING = wp.constant(4)
+S_SWAY = wp.constant(5)
+S_LOOK = wp.constant(6)
+S_KNEE_SWIVEL = wp.constant(7)
+S_ELBOW_SWIVEL = wp.constant(8)
+S_TIRED = wp.constant(9)
+
+# Limb columns of the rise memory.
+HAND_L = wp.constant(0)
+HAND_R = wp.constant(1)
+LIMB_FREE = wp.constant(0)
+LIMB_SWING = wp.constant(1)
+LIMB_PLANTED = wp.constant(2)
+
+# DoF indices (crowdrise.humanoid.DOF_NAMES).
+LUMBAR_FLEX = wp.constant(0)
+LUMBAR_BEND = wp.constant(1)
+LUMBAR_TWIST = wp.constant(2)
+THORAX_FLEX = wp.constant(3)
+THORAX_TWIST = wp.constant(5)
+NECK_FLEX = wp.constant(6)
+NECK_TWIST = wp.constant(8)
+SHOULDER_L = wp.constant(9)
+SHOULDER_R = wp.constant(13)
+HIP_L = wp.constant(17)
+HIP_R = wp.constant(24)
 ANKLE_FLEX_L = wp.constant(21)
 ANKLE_INVERT_L = wp.constant(22)
 ANKLE_FLEX_R = wp.constant(28)
 ANKLE_INVERT_R = wp.constant(29)
 
+# Limb length columns of CrowdModel.character_limb_length.
+L_THIGH = wp.constant(0)
+L_SHIN = wp.constant(1)
+L_UPPER_ARM = wp.constant(2)
+L_FOREARM = wp.constant(3)
+L_FOOT = wp.constant(4)
+L_ANKLE = wp.constant(5)
+L_HIP_Y = wp.constant(6)
+L_SHOULDER_Y = wp.constant(7)
+L_SHOULDER_Z = wp.constant(8)
+
+vec31 = wp.types.vector(length=31, dtype=wp.float32)
+
+ROLL_TIMEOUT = wp.constant(4.0)
+CRAWL_TIMEOUT = wp.constant(14.0)
+LIFT_TIMEOUT = wp.constant(6.0)
+STOOD_HOLD = wp.constant(2.0)
+
 
 @wp.func
-def _set_target(
+def _apply_pd(
     c: int,
-    k: int,
-    desired: float,
+    desired: vec31,
     tone: float,
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
@@ -72,19 +135,58 @@ def _set_target(
     dof_target: wp.array2d[float],
     dof_torque: wp.array2d[float],
 ):
-    """Applies the saturated PD spring torque of DoF ``k`` of character ``c``; returns the active torque's
-    |τ_spring| / τ_max (the passive damping is not muscle effort)."""
-    qi = c * COORD_COUNT + 7 + k
-    vi = c * QD_COUNT + 6 + k
-    theta = joint_q[qi]
-    desired = wp.clamp(desired, dof_lower[c, k], dof_upper[c, k])
-    limit = dof_torque_limit[c, k]
-    spring = wp.clamp(tone * dof_kp[c, k] * (desired - theta), -limit, limit)
-    joint_f[vi] = spring
-    dof_target[c, k] = desired
-    tau = spring - dof_kd[c, k] * joint_qd[vi]
-    dof_torque[c, k] = tau
-    return wp.abs(spring) / wp.max(limit, 1.0e-6)
+    """Applies the saturated PD spring torques of character ``c``.
+
+    Returns the peak active torque ratio |τ_spring| / τ_max (the passive damping is not muscle effort) and
+    1 if any joint is past its limit by more than 0.05 rad.
+    """
+    peak = float(0.0)
+    violated = float(0.0)
+    for k in range(DOF_COUNT):
+        qi = c * COORD_COUNT + 7 + k
+        vi = c * QD_COUNT + 6 + k
+        theta = joint_q[qi]
+        lo = dof_lower[c, k]
+        hi = dof_upper[c, k]
+        if theta < lo - 0.05 or theta > hi + 0.05:
+            violated = 1.0
+        d = wp.clamp(desired[k], lo, hi)
+        limit = dof_torque_limit[c, k]
+        spring = wp.clamp(tone * dof_kp[c, k] * (d - theta), -limit, limit)
+        joint_f[vi] = spring
+        dof_target[c, k] = d
+        dof_torque[c, k] = spring - dof_kd[c, k] * joint_qd[vi]
+        peak = wp.max(peak, wp.abs(spring) / wp.max(limit, 1.0e-6))
+    return peak, violated
+
+
+@wp.func
+def _hand_tip(body_q: wp.array[wp.transform], body: int, reach: float):
+    """Palm point of a forearm-with-hand capsule [m]."""
+    return wp.transform_point(body_q[body], wp.vec3(0.0, 0.0, -reach))
+
+
+@wp.func
+def _horizontal(v: wp.vec3):
+    return wp.vec3(v[0], v[1], 0.0)
+
+
+@wp.func
+def _step_toward(x: wp.vec3, goal: wp.vec3, max_step: float):
+    d = goal - x
+    n = wp.length(d)
+    if n > max_step:
+        return x + d * (max_step / n)
+    return goal
+
+
+@wp.func
+def _swivel(pole: wp.vec3, axis: wp.vec3, angle: float):
+    """Rotates a pole direction about the limb axis (the paper's swivel-plane style parameter)."""
+    n = wp.length(axis)
+    if n < 1.0e-6 or angle == 0.0:
+        return pole
+    return wp.quat_rotate(wp.quat_from_axis_angle(axis / n, angle), pole)
 
 
 @wp.kernel
@@ -95,6 +197,8 @@ def _update_characters(
     body_half_extent: wp.array2d[wp.vec3],
     body_shape_offset: wp.array2d[wp.vec3],
     character_stand_pelvis_height: wp.array[float],
+    character_limb_length: wp.array2d[float],
+    style: wp.array2d[float],
     dof_kp: wp.array2d[float],
     dof_kd: wp.array2d[float],
     dof_torque_limit: wp.array2d[float],
@@ -111,6 +215,7 @@ def _update_characters(
     balance_gain: float,
     balance_damping: float,
     rise_enabled: int,
+    com_mapping: int,
     dt: float,
     # State in:
     time_in: wp.array[float],
@@ -122,6 +227,19 @@ def _update_characters(
     phase_time_in: wp.array[float],
     rest_timer_in: wp.array[float],
     metrics_in: wp.array2d[float],
+    # Rise memory (in place, one row per thread):
+    rise_heading: wp.array[wp.vec3],
+    rise_pelvis_cmd: wp.array[wp.vec3],
+    rise_pitch_cmd: wp.array[float],
+    rise_limb_target: wp.array2d[wp.vec3],
+    rise_limb_from: wp.array2d[wp.vec3],
+    rise_limb_t: wp.array2d[float],
+    rise_limb_mode: wp.array2d[wp.int32],
+    rise_stage: wp.array[wp.int32],
+    rise_best: wp.array[float],
+    rise_stall: wp.array[float],
+    rise_stood_timer: wp.array[float],
+    rise_roll_top: wp.array[wp.int32],
     # State out:
     time_out: wp.array[float],
     phase_out: wp.array[wp.int32],
@@ -143,7 +261,7 @@ def _update_characters(
         time_out[0] = t + dt
     base = c * BODY_COUNT
 
-    # ---- measure
+    # ------------------------------------------------------------------ measure
     mass = float(0.0)
     com = wp.vec3(0.0)
     com_vel = wp.vec3(0.0)
@@ -181,7 +299,31 @@ def _update_characters(
     )
     support = hull_distance(pts, count, com[0], com[1])
 
-    # ---- transitions
+    # Palms on the ground extend the support polygon while crawling.
+    r_hand = body_half_extent[c, FOREARM_L][0]
+    reach = character_limb_length[c, L_FOREARM] - r_hand
+    tip_l = _hand_tip(body_q_in, base + FOREARM_L, reach)
+    tip_r = _hand_tip(body_q_in, base + FOREARM_R, reach)
+    all_count = count
+    if tip_l[2] < r_hand + 0.03:
+        pts[all_count, 0] = tip_l[0]
+        pts[all_count, 1] = tip_l[1]
+        all_count += 1
+    if tip_r[2] < r_hand + 0.03:
+        pts[all_count, 0] = tip_r[0]
+        pts[all_count, 1] = tip_r[1]
+        all_count += 1
+    support_all = hull_distance(pts, all_count, com[0], com[1])
+
+    X_pelvis = body_q_in[base + PELVIS]
+    P = wp.transform_get_translation(X_pelvis)
+    qP = wp.transform_get_rotation(X_pelvis)
+    belly = wp.quat_rotate(qP, wp.vec3(1.0, 0.0, 0.0))
+    side_axis = wp.quat_rotate(qP, wp.vec3(0.0, 1.0, 0.0))
+    long_axis = wp.quat_rotate(qP, wp.vec3(0.0, 0.0, 1.0))
+    stand_h = character_stand_pelvis_height[c]
+
+    # ------------------------------------------------------------------ generic transitions
     phase = phase_in[c]
     phase_time = phase_time_in[c] + dt
     rest_timer = rest_timer_in[c]
@@ -214,13 +356,263 @@ def _update_characters(
             elif rise_enabled != 0:
                 new_phase = ROLLING
                 metrics_out[c, M_ATTEMPTS] = metrics_in[c, M_ATTEMPTS] + 1.0
+    if phase == QUARANTINED:
+        new_phase = QUARANTINED
+
+    # ------------------------------------------------------------------ rise controller
+    desired = vec31()
+    tone = float(1.0)
+    rising = int(0)
+    if new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING:
+        rising = 1
+    speed = style[c, S_SPEED] * (1.0 - 0.6 * style[c, S_TIRED])
+    thigh = character_limb_length[c, L_THIGH]
+    shin = character_limb_length[c, L_SHIN]
+    upper_arm = character_limb_length[c, L_UPPER_ARM]
+    ankle_h = character_limb_length[c, L_ANKLE]
+    hip_y = character_limb_length[c, L_HIP_Y]
+    shoulder_y = character_limb_length[c, L_SHOULDER_Y]
+    shoulder_dz = character_limb_length[c, L_SHOULDER_Z] - stand_h
+    leg = thigh + shin
+    h = rise_heading[c]
+    use_ik = int(0)
+
+    if new_phase == ROLLING:
+        if phase != ROLLING:
+            rise_stage[c] = 0
+            rise_roll_top[c] = 0
+            if side_axis[2] < 0.0:
+                rise_roll_top[c] = 1
+        if rise_stage[c] == 0 and belly[2] < -0.6:
+            # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
+            rise_stage[c] = 1
+            h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
+            rise_heading[c] = h
+            rise_pelvis_cmd[c] = P
+            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            lat = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
+            for i in range(2):
+                sgn = 1.0 - 2.0 * float(i)
+                shoulder = P + wp.quat_rotate(qP, wp.vec3(0.0, sgn * shoulder_y, shoulder_dz))
+                goal = _horizontal(shoulder) + lat * (sgn * 0.08) - h * 0.05
+                tip = tip_l
+                if i == 1:
+                    tip = tip_r
+                rise_limb_from[c, i] = tip
+                rise_limb_target[c, i] = goal
+                rise_limb_t[c, i] = 0.0
+                rise_limb_mode[c, i] = LIMB_SWING
+            for i in range(2):
+                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
+                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+        if rise_stage[c] == 0:
+            # Supine or on the side: roll over the front, led by the upper side's arm and leg.
+            s = 1.0
+            hip = HIP_L
+            sh = SHOULDER_L
+            sh_low = SHOULDER_R
+            if rise_roll_top[c] == 1:
+                s = -1.0
+                hip = HIP_R
+                sh = SHOULDER_R
+                sh_low = SHOULDER_L
+            desired[hip + 0] = 1.3
+            desired[hip + 1] = -0.4
+            desired[hip + 3] = 1.2
+            desired[sh + 0] = 1.5
+            desired[sh + 1] = -0.2
+            desired[sh_low + 0] = 2.4
+            desired[LUMBAR_TWIST] = -0.35 * s
+            desired[THORAX_TWIST] = -0.4 * s
+            desired[NECK_TWIST] = -0.6 * s
+            desired[LUMBAR_FLEX] = 0.3
+        else:
+            use_ik = 1
+            done = int(1)
+            for i in range(2):
+                if rise_limb_mode[c, i] == LIMB_SWING:
+                    dist = wp.length(rise_limb_target[c, i] - rise_limb_from[c, i])
+                    duration = wp.max(0.5, dist / wp.max(2.5 * speed, 0.05))
+                    rise_limb_t[c, i] = wp.min(1.0, rise_limb_t[c, i] + dt / duration)
+                    if rise_limb_t[c, i] >= 1.0:
+                        rise_limb_mode[c, i] = LIMB_PLANTED
+                    else:
+                        done = 0
+            # push the trunk up a little while the hands arrive
+            rise_pelvis_cmd[c] = _step_toward(rise_pelvis_cmd[c], P, 0.5 * dt)
+            if done == 1 and phase_time > 0.6:
+                new_phase = CRAWLING
+                rise_best[c] = 1.0e6
+                rise_stall[c] = 0.0
+                rise_stage[c] = 0
+        if phase_time > ROLL_TIMEOUT and new_phase == ROLLING:
+            new_phase = SETTLING
+
+    elif new_phase == CRAWLING:
+        use_ik = 1
+        feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
+        # -- low-dimensional model (eq. 1, phase 1): limbs within [min, max] (primary), point mass over the
+        #    feet support region (secondary). Fixed iterations; primary constraints projected last.
+        arm_max = (shoulder_dz + (upper_arm + reach) * 0.92) * style[c, S_ARM_EXT]
+        arm_min = 0.35 * arm_max
+        leg_max = (leg * 0.97) * style[c, S_LEG_EXT]
+        leg_min = 0.3 * leg
+        z_pref = ankle_h + 0.62 * leg * style[c, S_COM_HEIGHT]
+        goal = wp.vec3(feet[0], feet[1], z_pref)
+        cm = rise_pelvis_cmd[c]
+        # keep the point mass on the line between the hands and the feet (no sideways drift)
+        lat_axis = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
+        mid = 0.5 * (feet + 0.5 * (rise_limb_target[c, 0] + rise_limb_target[c, 1]))
+        goal = goal + lat_axis * (wp.dot(mid - goal, lat_axis))
+        for _it in range(10):
+            cm = cm + 0.35 * (goal - cm)
+            for i in range(2):
+                if rise_limb_mode[c, i] == LIMB_PLANTED:
+                    cm = project_shell(cm, rise_limb_target[c, i], arm_min, arm_max)
+            for i in range(2):
+                cm = project_shell(cm, rise_limb_target[c, 2 + i], leg_min, leg_max)
+            cm = wp.vec3(cm[0], cm[1], wp.max(cm[2], ankle_h + 0.12))
+        cmd = _step_toward(rise_pelvis_cmd[c], cm, speed * dt)
+        lead = cmd - P
+        if wp.length(lead) > 0.07:
+            cmd = P + lead * (0.07 / wp.length(lead))
+        rise_pelvis_cmd[c] = cmd
+        # trunk pitched so the shoulders sit above the hands
+        hands = 0.5 * (rise_limb_target[c, 0] + rise_limb_target[c, 1])
+        shoulder_goal = hands + wp.vec3(0.0, 0.0, 0.8 * (upper_arm + reach))
+        to_shoulder = shoulder_goal - cmd
+        pitch_goal = wp.clamp(wp.atan2(wp.dot(to_shoulder, h), to_shoulder[2]), 0.2, 2.0)
+        rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(pitch_goal - rise_pitch_cmd[c], -0.4 * dt, 0.4 * dt)
+        # -- progress and support-hand swaps
+        d_c = wp.length(_horizontal(cmd - feet))
+        if d_c < rise_best[c] - 0.01:
+            rise_best[c] = d_c
+            rise_stall[c] = 0.0
+        else:
+            rise_stall[c] = rise_stall[c] + dt
+        swinging = int(-1)
+        for i in range(2):
+            if rise_limb_mode[c, i] == LIMB_SWING:
+                swinging = i
+        if swinging < 0 and rise_stall[c] > 0.35 and wp.length(cm - cmd) < 0.03 and d_c > 0.08:
+            # "when it can get no closer": swing the hand farther from the feet to the side of the body at
+            # the point mass; the other hand is the support meanwhile.
+            far = int(0)
+            if wp.dot(rise_limb_target[c, 1] - feet, h) > wp.dot(rise_limb_target[c, 0] - feet, h):
+                far = 1
+            sgn = 1.0 - 2.0 * float(far)
+            lat = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
+            ahead = wp.max(0.12, 0.5 * wp.dot(rise_limb_target[c, far] - cmd, h))
+            goal_hand = _horizontal(cmd) + h * ahead + lat * (sgn * (shoulder_y + 0.06))
+            tip = tip_l
+            if far == 1:
+                tip = tip_r
+            rise_limb_from[c, far] = tip
+            rise_limb_target[c, far] = goal_hand
+            rise_limb_t[c, far] = 0.0
+            rise_limb_mode[c, far] = LIMB_SWING
+            rise_stall[c] = 0.0
+            rise_best[c] = 1.0e6
+        if swinging >= 0:
+            dist = wp.length(rise_limb_target[c, swinging] - rise_limb_from[c, swinging])
+            duration = wp.max(0.35, dist / wp.max(2.5 * speed, 0.05))
+            rise_limb_t[c, swinging] = wp.min(1.0, rise_limb_t[c, swinging] + dt / duration)
+            if rise_limb_t[c, swinging] >= 1.0:
+                rise_limb_mode[c, swinging] = LIMB_PLANTED
+        # -- CoM over the feet support region: phase 2
+        if support < -0.005 and d_c < 0.2:
+            new_phase = LIFTING
+            rise_limb_mode[c, 0] = LIMB_FREE
+            rise_limb_mode[c, 1] = LIMB_FREE
+        elif phase_time > CRAWL_TIMEOUT or (P[2] < ankle_h + 0.06 and phase_time > 2.0) or belly[2] > 0.2:
+            # no progress, collapsed, or rolled off the front: fall back and try again
+            new_phase = SETTLING
+
+    elif new_phase == LIFTING:
+        use_ik = 1
+        feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
+        offset = wp.vec3(0.0)
+        if com_mapping == 1:
+            offset = _horizontal(com - P)
+        # phase 2: CoM over the feet (primary), legs toward full extension (secondary)
+        goal = wp.vec3(feet[0] - offset[0], feet[1] - offset[1], ankle_h + leg * 0.985 * style[c, S_LEG_EXT])
+        cmd = rise_pelvis_cmd[c]
+        g_xy = _step_toward(_horizontal(cmd), _horizontal(goal), 2.0 * speed * dt)
+        cz = cmd[2] + wp.clamp(goal[2] - cmd[2], -speed * dt, 0.6 * speed * dt)
+        cmd = wp.vec3(g_xy[0], g_xy[1], cz)
+        lead = cmd - P
+        if wp.length(lead) > 0.15:
+            cmd = P + lead * (0.15 / wp.length(lead))
+        rise_pelvis_cmd[c] = cmd
+        # raise the trunk only as fast as the legs extend
+        lift = wp.clamp((P[2] - ankle_h) / (0.985 * leg), 0.0, 1.0)
+        pitch_goal = wp.min(rise_pitch_cmd[c], 1.4 * (1.0 - smoothstep((lift - 0.55) / 0.4)))
+        rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(pitch_goal - rise_pitch_cmd[c], -1.2 * dt, 0.0)
+        if P[2] > 0.93 * stand_h and tilt < 0.25:
+            new_phase = STANDING
+            rise_stood_timer[c] = 0.0
+        elif support_all > 0.15 and wp.length(com_vel) > 0.6:
+            new_phase = FALLING
+        elif phase_time > LIFT_TIMEOUT:
+            new_phase = SETTLING
+
+    if use_ik == 1 and (new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING):
+        # -- map the model onto the body (§5): pelvis pose from the model, two-link IK for every limb.
+        pitch = rise_pitch_cmd[c]
+        cmd = rise_pelvis_cmd[c]
+        qD = trunk_rotation(h, pitch)
+        fwd = wp.quat_rotate(qD, wp.vec3(1.0, 0.0, 0.0))
+        for i in range(2):
+            sgn = 1.0 - 2.0 * float(i)
+            hip_p = cmd + wp.quat_rotate(qD, wp.vec3(0.0, sgn * hip_y, 0.0))
+            ankle = rise_limb_target[c, 2 + i]
+            pole = _swivel(fwd, ankle - hip_p, sgn * style[c, S_KNEE_SWIVEL])
+            flex, abduct, rot, knee, _shin_dir = limb_ik(hip_p, ankle, thigh, shin, qD, pole, sgn, -1.0)
+            k0 = HIP_L + 7 * i
+            desired[k0 + 0] = flex
+            desired[k0 + 1] = abduct
+            desired[k0 + 2] = rot
+            desired[k0 + 3] = knee
+            shin_q = wp.transform_get_rotation(body_q_in[base + SHIN_L + 3 * i])
+            a0, a1, a2 = ankle_angles(shin_q, flat_foot(h), sgn)
+            desired[k0 + 4] = a0
+            desired[k0 + 5] = a1
+            desired[k0 + 6] = a2
+        for i in range(2):
+            sgn = 1.0 - 2.0 * float(i)
+            k0 = SHOULDER_L + 4 * i
+            mode = rise_limb_mode[c, i]
+            if mode == LIMB_FREE:
+                desired[k0 + 0] = 0.1
+                desired[k0 + 1] = 0.08
+                desired[k0 + 3] = 0.25
+            else:
+                shoulder = cmd + wp.quat_rotate(qD, wp.vec3(0.0, sgn * shoulder_y, shoulder_dz))
+                target = rise_limb_target[c, i]
+                if mode == LIMB_SWING:
+                    target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
+                target = target + wp.vec3(0.0, 0.0, r_hand)
+                pole = _swivel(-fwd, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
+                flex, abduct, rot, elbow, _forearm_dir = limb_ik(shoulder, target, upper_arm, reach, qD, pole, sgn, 1.0)
+                desired[k0 + 0] = flex
+                desired[k0 + 1] = abduct
+                desired[k0 + 2] = rot
+                desired[k0 + 3] = elbow
+        # head up to look where it is going while the trunk is pitched
+        desired[NECK_FLEX] = -0.7 * wp.sin(pitch)
+
+    if rising == 1:
+        # style layer (§5.1): secondary sway and looking around on the trunk and head only, so the limbs'
+        # primary balance constraints are untouched
+        phase_c = float(c) * 1.37
+        desired[LUMBAR_BEND] = desired[LUMBAR_BEND] + style[c, S_SWAY] * wp.sin(1.7 * t + phase_c)
+        desired[NECK_TWIST] = desired[NECK_TWIST] + style[c, S_LOOK] * wp.sin(0.9 * t + 2.0 * phase_c)
+
+    # ------------------------------------------------------------------ phase bookkeeping
     if new_phase != phase:
         phase_time = 0.0
         if new_phase == SETTLING:
             rest_timer = 0.0
-    if phase == QUARANTINED:
-        new_phase = QUARANTINED
-
     phase_out[c] = new_phase
     phase_time_out[c] = phase_time
     rest_timer_out[c] = rest_timer
@@ -229,8 +621,6 @@ def _update_characters(
     tilt_out[c] = tilt
     support_distance_out[c] = support
 
-    # ---- targets
-    tone = float(1.0)
     if new_phase == FALLING:
         tone = falling_tone
     elif new_phase == SETTLING or new_phase == RESTING:
@@ -238,60 +628,78 @@ def _update_characters(
     elif new_phase == QUARANTINED:
         tone = 0.0
 
-    # Standing balance (ankle strategy): tilt the body back over the feet centre.
-    pitch = float(0.0)
-    roll = float(0.0)
     if new_phase == STANDING:
-        fwd = heading_of(wp.transform_get_rotation(body_q_in[base + PELVIS]))
-        left = wp.vec3(-fwd[1], fwd[0], 0.0)
+        # Standing balance (ankle strategy): tilt the body back over the feet centre.
+        fwd_s = heading_of(qP)
+        left = wp.vec3(-fwd_s[1], fwd_s[0], 0.0)
         foot_mid = 0.5 * (
             wp.transform_get_translation(body_q_in[base + FOOT_L])
             + wp.transform_get_translation(body_q_in[base + FOOT_R])
         )
         # Feet origins are the ankles; the sole centre is a quarter foot ahead of them.
-        foot_mid += fwd * body_shape_offset[c, FOOT_L][0]
+        foot_mid += fwd_s * body_shape_offset[c, FOOT_L][0]
         e = com - foot_mid
-        ex = wp.dot(e, fwd)
+        ex = wp.dot(e, fwd_s)
         ey = wp.dot(e, left)
-        vx = wp.dot(com_vel, fwd)
+        vx = wp.dot(com_vel, fwd_s)
         vy = wp.dot(com_vel, left)
-        pitch = wp.clamp(-(balance_gain * ex + balance_damping * vx), -0.4, 0.4)
-        roll = wp.clamp(-(balance_gain * ey + balance_damping * vy), -0.3, 0.3)
+        pitch_b = wp.clamp(-(balance_gain * ex + balance_damping * vx), -0.4, 0.4)
+        roll_b = wp.clamp(-(balance_gain * ey + balance_damping * vy), -0.3, 0.3)
+        desired[ANKLE_FLEX_L] = pitch_b
+        desired[ANKLE_FLEX_R] = pitch_b
+        desired[ANKLE_INVERT_L] = roll_b
+        desired[ANKLE_INVERT_R] = -roll_b
+        # "stood up": pelvis >= 0.9 standing height, torso within 15 deg, CoM inside the feet polygon, for 2 s
+        if P[2] >= 0.9 * stand_h and tilt <= 0.2618 and support <= 0.0:
+            rise_stood_timer[c] = rise_stood_timer[c] + dt
+        else:
+            rise_stood_timer[c] = 0.0
+        if (
+            rise_stood_timer[c] >= STOOD_HOLD
+            and metrics_in[c, M_TIME_STOOD] < 0.0
+            and metrics_in[c, M_TIME_FALLEN] >= 0.0
+        ):
+            metrics_out[c, M_TIME_STOOD] = t - STOOD_HOLD
 
-    peak = float(0.0)
-    for k in range(DOF_COUNT):
-        desired = float(0.0)
-        if k == ANKLE_FLEX_L or k == ANKLE_FLEX_R:
-            desired = pitch
-        elif k == ANKLE_INVERT_L:
-            desired = roll
-        elif k == ANKLE_INVERT_R:
-            desired = -roll
-        r = _set_target(
-            c,
-            k,
-            desired,
-            tone,
-            joint_q_in,
-            joint_qd_in,
-            dof_kp,
-            dof_kd,
-            dof_torque_limit,
-            dof_lower,
-            dof_upper,
-            joint_f_out,
-            dof_target_out,
-            dof_torque_out,
-        )
-        peak = wp.max(peak, r)
-    metrics_out[c, M_PEAK_TORQUE] = wp.max(metrics_out[c, M_PEAK_TORQUE], peak)
+    if rising == 1:
+        metrics_out[c, M_RISE_TIME] = metrics_out[c, M_RISE_TIME] + dt
+        if support_all <= 0.0:
+            metrics_out[c, M_BALANCED] = metrics_out[c, M_BALANCED] + dt
+        slip = float(0.0)
+        for i in range(4):
+            if rise_limb_mode[c, i] == LIMB_PLANTED:
+                body = base + FOREARM_L + 2 * i
+                if i >= 2:
+                    body = base + FOOT_L + 3 * (i - 2)
+                v = body_qd_in[body]
+                slip += wp.length(wp.vec3(v[0], v[1], 0.0)) * dt
+        metrics_out[c, M_SLIP] = metrics_out[c, M_SLIP] + slip
+
+    peak, violated = _apply_pd(
+        c,
+        desired,
+        tone,
+        joint_q_in,
+        joint_qd_in,
+        dof_kp,
+        dof_kd,
+        dof_torque_limit,
+        dof_lower,
+        dof_upper,
+        joint_f_out,
+        dof_target_out,
+        dof_torque_out,
+    )
+    if new_phase != QUARANTINED:
+        metrics_out[c, M_PEAK_TORQUE] = wp.max(metrics_out[c, M_PEAK_TORQUE], peak)
+        metrics_out[c, M_LIMIT_TIME] = metrics_out[c, M_LIMIT_TIME] + violated * dt
 
 
 def update_characters(model, state_in, state_out, control):
-    """Measures every character, advances its phase and writes its PD targets into ``control``."""
+    """Measures every character, advances its phase, runs the rise controller and applies its PD torques."""
     det = model.detection_config
     drv = model.drive_config
-
+    rise = state_in.rise
     wp.launch(
         _update_characters,
         dim=model.character_count,
@@ -301,6 +709,8 @@ def update_characters(model, state_in, state_out, control):
             model.body_half_extent,
             model.body_shape_offset,
             model.character_stand_pelvis_height,
+            model.character_limb_length,
+            model.style,
             model.dof_kp,
             model.dof_kd,
             model.dof_torque_limit,
@@ -317,6 +727,7 @@ def update_characters(model, state_in, state_out, control):
             drv.balance_gain,
             drv.balance_damping,
             int(model.rise_enabled),
+            int(model.com_mapping),
             model.dt,
             state_in.time,
             state_in.physics.body_q,
@@ -327,6 +738,18 @@ def update_characters(model, state_in, state_out, control):
             state_in.phase_time,
             state_in.rest_timer,
             state_in.metrics,
+            rise.heading,
+            rise.pelvis_cmd,
+            rise.pitch_cmd,
+            rise.limb_target,
+            rise.limb_from,
+            rise.limb_t,
+            rise.limb_mode,
+            rise.stage,
+            rise.best,
+            rise.stall,
+            rise.stood_timer,
+            rise.roll_top,
         ],
         outputs=[
             state_out.time,
