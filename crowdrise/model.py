@@ -61,6 +61,7 @@ METRIC_NAMES = (
     "rise_time",
     "support_slip",
     "limit_violation_time",
+    "time_quarantined",
 )
 """Columns of :attr:`CrowdState.metrics`. Times are simulation times [s] (-1 = not yet)."""
 

@@ -6,7 +6,7 @@ import newton
 import numpy as np
 import warp as wp
 
-from .kernels import apply_events, update_characters
+from .kernels import apply_events, freeze_quarantined, update_characters
 from .model import METRIC_NAMES, CrowdModel, CrowdState, RisePhase
 
 __all__ = ["CrowdSimulator"]
@@ -79,6 +79,7 @@ class CrowdSimulator:
             apply_events(model, s_in, self.control)
             newton.eval_ik(model.physics, s_in.physics, s_in.physics.joint_q, s_in.physics.joint_qd)
             update_characters(model, s_in, s_out, self.control)
+            freeze_quarantined(model, s_out, s_in)
             self.solver.step(s_in.physics, s_out.physics, self.control.physics, self.contacts, dt)
             self.state_0, self.state_1 = s_out, s_in
 

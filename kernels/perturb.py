@@ -78,3 +78,54 @@ def apply_events(model, state, control=None):
         outputs=[state.physics.body_f],
         device=model.device,
     )
+
+
+QUARANTINED = wp.constant(8)
+KINEMATIC = wp.constant(2)
+
+
+@wp.kernel
+def _freeze_quarantined(
+    # State in:
+    phase_in: wp.array[wp.int32],
+    # State out:
+    body_q_out: wp.array[wp.transform],
+    body_qd_out: wp.array[wp.spatial_vector],
+    body_flags_out: wp.array[wp.int32],
+    body_inv_mass_out: wp.array[float],
+    body_inv_inertia_out: wp.array[wp.mat33],
+):
+    c, b = wp.tid()
+    if phase_in[c] != QUARANTINED:
+        return
+    # Park the broken character far away in the air as a kinematic body (not below the ground: the ground
+    # plane is a half-space and would push back): non-finite values can no longer reach the broad phase or
+    # its neighbours, and the rest of the crowd steps on unaffected.
+    i = c * BODY_COUNT + b
+    body_q_out[i] = wp.transform(wp.vec3(-1000.0 - 3.0 * float(c), 0.0, 10.0 + 0.3 * float(b)), wp.quat_identity())
+    body_qd_out[i] = wp.spatial_vector()
+    body_flags_out[i] = KINEMATIC
+    # infinite mass: joint and contact corrections no longer move it
+    body_inv_mass_out[i] = 0.0
+    body_inv_inertia_out[i] = wp.mat33(0.0)
+
+
+def freeze_quarantined(model, phase_state, state):
+    """Freezes the characters that ``phase_state`` marks quarantined out of ``state``'s physics (kinematic,
+    parked, zero velocity) — before the solver step, so a non-finite body never enters the contact solve.
+
+    Quarantine is permanent: it also zeroes those bodies' inverse mass in the model, the one deliberate
+    write to model arrays after finalize."""
+    wp.launch(
+        _freeze_quarantined,
+        dim=(model.character_count, BODY_COUNT),
+        inputs=[phase_state.phase],
+        outputs=[
+            state.physics.body_q,
+            state.physics.body_qd,
+            model.physics.body_flags,
+            model.physics.body_inv_mass,
+            model.physics.body_inv_inertia,
+        ],
+        device=model.device,
+    )

@@ -62,7 +62,8 @@ M_BALANCED = wp.constant(5)
 M_RISE_TIME = wp.constant(6)
 M_SLIP = wp.constant(7)
 M_LIMIT_TIME = wp.constant(8)
-METRIC_COUNT = wp.constant(9)
+M_TIME_QUARANTINED = wp.constant(9)
+METRIC_COUNT = wp.constant(10)
 
 # Style columns (crowdrise.model.STYLE_NAMES).
 S_SPEED = wp.constant(0)
@@ -331,8 +332,9 @@ def _update_characters(
     for j in range(METRIC_COUNT):
         metrics_out[c, j] = metrics_in[c, j]
 
-    if finite == 0 or max_lin > unstable_speed:
+    if phase != QUARANTINED and (finite == 0 or max_lin > unstable_speed):
         new_phase = QUARANTINED
+        metrics_out[c, M_TIME_QUARANTINED] = t
     elif phase == STANDING:
         if tilt > fall_tilt or support > fall_com_margin:
             new_phase = FALLING

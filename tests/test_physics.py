@@ -128,3 +128,30 @@ def test_controller_writes_no_body_forces(lab):
     assert np.abs(torque[:, :6]).max() == 0.0, "root DoFs must not be actuated"
     limit = model.dof_torque_limit.numpy()
     assert (np.abs(torque[:, 6:]) <= limit * (1 + 1e-5)).all()
+
+
+def test_unstable_character_is_quarantined_without_taking_the_crowd_down():
+    """A character whose state goes non-finite is detected on the device, frozen out and reported; its
+    neighbour (touching distance, one shared world) keeps simulating with finite values."""
+    builder = cr.CrowdBuilder(seed=9)
+    builder.add_character(position=(0.0, 0.0))
+    builder.add_character(position=(0.7, 0.0))
+    builder.add_character(position=(1.4, 0.0), drop_height=0.3, seed=4)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    for _ in range(10):
+        sim.step_frame()
+    qd = sim.state.physics.body_qd.numpy()
+    qd[14 + 2] = np.nan  # inject the fault: character 1's chest velocity
+    sim.state.physics.body_qd.assign(qd)
+    for _ in range(30):
+        sim.step_frame()
+    phases = sim.phases()
+    assert phases[1] == RisePhase.QUARANTINED
+    assert phases[0] != RisePhase.QUARANTINED and phases[2] != RisePhase.QUARANTINED
+    bq = sim.body_transforms()
+    assert np.isfinite(bq).all()
+    assert (bq[1, :, 0] < -900.0).all() and (bq[1, :, 2] > 5.0).all()  # parked out of the scene
+    assert np.abs(bq[0, 0, 2] - model.layouts[0].stand_pelvis_height) < 0.05  # still standing
+    m = sim.metrics()
+    assert 0.15 < m["time_quarantined"][1] < 0.25 and m["time_quarantined"][0] == -1.0
