@@ -233,6 +233,16 @@ def _num_str(x: float) -> str:
     return f"{x:g}"
 
 
+def _is_finite_number(x: Any) -> bool:
+    """A real number (not a bool) representable as a finite float (huge TOML integers are not)."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an int too large for a float
+        return False
+
+
 class _Table:
     """Reads one TOML table, tracking which keys were used so unknown keys can be reported."""
 
@@ -264,7 +274,7 @@ class _Table:
         kind = "an integer" if integer else "a number"
         if isinstance(v, bool) or not isinstance(v, int | float) or (integer and not isinstance(v, int)):
             self.fail(k, v, f"expected {kind}" + _range_text(lo, hi))
-        if not math.isfinite(v):
+        if not integer and not _is_finite_number(v):
             self.fail(k, v, "expected a finite number" + _range_text(lo, hi))
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             self.fail(k, v, f"expected {kind}" + _range_text(lo, hi))
@@ -297,7 +307,7 @@ class _Table:
         v = self.raw(k)
         allowed = f"expected [min, max] (or one number) within {_num_str(lo)}–{_num_str(hi)}"
         vals = v if isinstance(v, list) else [v, v]
-        if len(vals) != 2 or any(isinstance(x, bool) or not isinstance(x, int | float) for x in vals):
+        if len(vals) != 2 or not all(_is_finite_number(x) for x in vals):
             self.fail(k, v, allowed)
         a, b = float(vals[0]), float(vals[1])
         if not (math.isfinite(a) and math.isfinite(b) and lo <= a <= hi and lo <= b <= hi):
@@ -312,7 +322,7 @@ class _Table:
         v = self.raw(k)
         sizes = (2, n) if allow_2d else (n,)
         ok = isinstance(v, list) and len(v) in sizes
-        ok = ok and all(not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x) for x in v)
+        ok = ok and all(_is_finite_number(x) for x in v)
         if not ok:
             self.fail(k, v, f"expected a list of {' or '.join(map(str, sizes))} numbers")
         vals = [float(x) for x in v] + [0.0] * (n - len(v))
@@ -512,6 +522,10 @@ def load_scene(path_or_name: str | os.PathLike) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{file}: invalid TOML: {e}") from None
+    except ValueError as e:  # e.g. an integer with more digits than Python converts from a string
+        raise SceneError(f"{file}: invalid TOML: {e}") from None
+    except RecursionError:
+        raise SceneError(f"{file}: invalid TOML: arrays or tables nested too deeply") from None
     return parse_scene(data, file, stem)
 
 
