@@ -378,6 +378,7 @@ def _update_characters(
     leg = thigh + shin
     h = rise_heading[c]
     use_ik = int(0)
+    legs_joint = int(0)
 
     if new_phase == ROLLING:
         if phase != ROLLING:
@@ -440,13 +441,26 @@ def _update_characters(
                         rise_limb_mode[c, i] = LIMB_PLANTED
                     else:
                         done = 0
-            # push the trunk up a little while the hands arrive
-            rise_pelvis_cmd[c] = _step_toward(rise_pelvis_cmd[c], P, 0.5 * dt)
-            if done == 1 and phase_time > 0.6:
+            # start pose: knees drawn under the hips (hands-and-knees), trunk level, toes tucked; the hips
+            # rise as the thighs swing under the body
+            legs_joint = 1
+            z_table = 0.9 * thigh + 0.03
+            goal = wp.vec3(P[0], P[1], z_table)
+            rise_pelvis_cmd[c] = _step_toward(rise_pelvis_cmd[c], goal, 0.5 * speed * dt)
+            lead = rise_pelvis_cmd[c] - P
+            if wp.length(lead) > 0.08:
+                rise_pelvis_cmd[c] = P + lead * (0.08 / wp.length(lead))
+            rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
+            if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
                 new_phase = CRAWLING
                 rise_best[c] = 1.0e6
                 rise_stall[c] = 0.0
                 rise_stage[c] = 0
+                for i in range(2):
+                    # feet anchors on the ground behind the knees, hip-width apart
+                    ankle = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
+                    rise_limb_target[c, 2 + i] = wp.vec3(ankle[0], ankle[1], 1.2 * ankle_h)
+                    rise_limb_mode[c, 2 + i] = LIMB_PLANTED
         if phase_time > ROLL_TIMEOUT and new_phase == ROLLING:
             new_phase = SETTLING
 
@@ -459,7 +473,8 @@ def _update_characters(
         arm_min = 0.35 * arm_max
         leg_max = (leg * 0.97) * style[c, S_LEG_EXT]
         leg_min = 0.3 * leg
-        z_pref = ankle_h + 0.62 * leg * style[c, S_COM_HEIGHT]
+        # sit back over the feet (heels) rather than piking: the legs are strong, the arms are not
+        z_pref = ankle_h + 0.42 * leg * style[c, S_COM_HEIGHT]
         goal = wp.vec3(feet[0], feet[1], z_pref)
         cm = rise_pelvis_cmd[c]
         # keep the point mass on the line between the hands and the feet (no sideways drift)
@@ -566,6 +581,13 @@ def _update_characters(
         fwd = wp.quat_rotate(qD, wp.vec3(1.0, 0.0, 0.0))
         for i in range(2):
             sgn = 1.0 - 2.0 * float(i)
+            if legs_joint == 1:
+                k0 = HIP_L + 7 * i
+                desired[k0 + 0] = 1.45
+                desired[k0 + 1] = 0.12
+                desired[k0 + 3] = 1.75
+                desired[k0 + 4] = 0.4
+                continue
             hip_p = cmd + wp.quat_rotate(qD, wp.vec3(0.0, sgn * hip_y, 0.0))
             ankle = rise_limb_target[c, 2 + i]
             pole = _swivel(fwd, ankle - hip_p, sgn * style[c, S_KNEE_SWIVEL])
