@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -28,6 +29,39 @@ Copy a packaged scene (crowdrise/scenes/*.toml, every key commented) to start yo
 
 class CliError(Exception):
     """A user-facing error: printed as ``crowdrise: error: <message>``, exit code 2."""
+
+
+class _StopRequest:
+    """SIGINT / SIGTERM during a run: the first signal asks the frame loop to stop and write what it has (a valid
+    USD of the frames so far, metrics, preview); a second one interrupts at once (outputs in progress discarded)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous: dict = {}
+
+    def _handler(self, signum, frame):
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum)
+
+    def __enter__(self) -> _StopRequest:
+        for sig in self.SIGNALS:
+            try:
+                self._previous[sig] = signal.signal(sig, self._handler)
+            except ValueError:  # not the main thread (e.g. main() called from a worker): keep the defaults
+                pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -178,13 +212,20 @@ def _cmd_run(args) -> int:
 
     if args.solver is not None and args.solver not in SOLVERS:
         raise CliError(f"--solver {args.solver!r}: allowed: {', '.join(SOLVERS)}")
+    if args.seed is not None and not 0 <= args.seed < 2**63:
+        raise CliError(f"--seed {args.seed}: expected an integer within 0–{2**63 - 1}")
+    device = _check_device(args.device)  # before creating the output directory: a bad device leaves nothing behind
     out = Path(args.out) if args.out else Path("runs") / scene.name
     _check_out_dir(out)
-    device = _check_device(args.device)
+
+    with _StopRequest() as stop:
+        return _run(args, scene, seconds, out, device, stop)
+
+
+def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
     want_usd = scene.output.usd and not args.no_usd
     want_preview = scene.output.preview and not args.no_preview
     layout = args.usd_layout or scene.output.usd_layout
-
     t_start = time.perf_counter()
     print(f"crowdrise: {scene.name} on {device}, output in {out}/", file=sys.stderr)
     try:
@@ -225,15 +266,26 @@ def _cmd_run(args) -> int:
     t_sim = time.perf_counter()
     try:
         last = 0.0
+        done = 0
         rec.record()  # frame 0: the initial state
         for f in range(frames):
+            if stop.signum is not None:
+                break
             sim.step_frame()
             rec.record()
+            done = f + 1
             now = time.perf_counter()
             if now - last >= 0.5 or f == frames - 1:
                 last = now
                 _progress(sim, f + 1, frames, t_sim, frames / fps)
         sys.stderr.write("\n")
+        interrupted = stop.signum is not None and done < frames
+        if interrupted and done == 0:  # stopped before the first frame: nothing worth writing
+            for sink in (usd, prev):
+                if sink is not None:
+                    sink.abort()
+            print("crowdrise: interrupted before the first frame; wrote nothing", file=sys.stderr)
+            return stop.exit_code
         rec.flush()
         metrics = sim.metrics()
         if usd is not None:
@@ -249,6 +301,9 @@ def _cmd_run(args) -> int:
             from .report import write_metrics
 
             extra = {"scene": scene.name, "seed": scene.seed if args.seed is None else args.seed, "duration": sim.time}
+            if interrupted:
+                extra["interrupted"] = True
+                extra["note"] = f"interrupted at t={sim.time:.3f} s ({signal.Signals(stop.signum).name})"
             written["json"], written["csv"] = write_metrics(out, model, metrics, extra, final_phase=final_phase)
             written["timeline"] = plot_phase_timeline(out / "timeline.png", hist.phases, hist.frames / fps)
             written["time_to_stand"] = plot_time_to_stand(out / "time_to_stand.png", metrics)
@@ -262,6 +317,9 @@ def _cmd_run(args) -> int:
         if prev is not None:
             prev.abort()
         raise
+    if interrupted:
+        print(f"crowdrise: interrupted at t = {sim.time:.2f} s; wrote {done} frames", file=sys.stderr)
+        return stop.exit_code
     wall = time.perf_counter() - t_start
     _print_summary(model, metrics, final_phase, wall, time.perf_counter() - t_sim, frames, written)
     return 0
