@@ -18,14 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig
+from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import BODY_NAMES, Morphology
 
 __all__ = [
     "CharactersConfig",
     "EventConfig",
     "OutputConfig",
-    "RiseStyleConfig",
     "Scene",
     "SceneError",
     "build_scene",
@@ -106,25 +105,6 @@ class EventConfig:
 
 
 @dataclass(frozen=True)
-class RiseStyleConfig:
-    """Style of the rise motion. Accepted and validated now; used by the rise controller once it lands (the
-    current simulator simulates the fall and the settle only)."""
-
-    rise_speed: float = 1.0
-    """Speed multiplier of the rise phases (2 = twice as fast). 0.25–4."""
-    com_height: float = 0.5
-    """Centre-of-mass height while crawling, as a fraction of the standing CoM height. 0.2–1."""
-    leg_extension: float = 1.0
-    """How far the legs extend at the end of the lift, as a fraction of full extension. 0.5–1."""
-    arm_extension: float = 0.8
-    """How far the support arms extend while crawling. 0–1."""
-    swing_height: float = 0.1
-    """Clearance of a swinging hand or foot [m]. 0–0.5."""
-    sway: float = 0.0
-    """Amount of lateral sway of the trunk during the rise. 0–1."""
-
-
-@dataclass(frozen=True)
 class OutputConfig:
     """What a run writes."""
 
@@ -166,8 +146,9 @@ class Scene:
     """Fall / rest detection thresholds (optional ``[detection]`` table)."""
     events: tuple[EventConfig, ...] = ()
     """Perturbations (``[[events]]`` array of tables)."""
-    style: RiseStyleConfig = field(default_factory=RiseStyleConfig)
-    """Rise style (optional ``[style]`` table; placeholder until the rise controller lands)."""
+    style: RiseStyle = field(default_factory=RiseStyle)
+    """Rise style (optional ``[style]`` table, :class:`crowdrise.config.RiseStyle`); used by the experimental
+    rise controller."""
     output: OutputConfig = field(default_factory=OutputConfig)
     """Outputs (optional ``[output]`` table)."""
     path: str = ""
@@ -199,13 +180,17 @@ _DETECTION_RANGES = {
     "rest_window": (0.0, 10.0),
     "unstable_speed": (1.0, 1000.0),
 }
-_STYLE_RANGES = {
-    "rise_speed": (0.25, 4.0),
-    "com_height": (0.2, 1.0),
-    "leg_extension": (0.5, 1.0),
-    "arm_extension": (0.0, 1.0),
-    "swing_height": (0.0, 0.5),
-    "sway": (0.0, 1.0),
+_STYLE_RANGES = {  # the ranges documented on crowdrise.config.RiseStyle
+    "rise_speed": (0.05, 1.5),
+    "com_height": (0.6, 1.3),
+    "leg_extension": (0.8, 1.0),
+    "arm_extension": (0.7, 1.0),
+    "swing_height": (0.02, 0.4),
+    "sway": (0.0, 0.2),
+    "look_around": (0.0, 0.8),
+    "knee_swivel": (-0.6, 0.6),
+    "elbow_swivel": (-0.8, 0.8),
+    "tired": (0.0, 1.0),
 }
 _MORPH_KEYS = {  # characters.<key> -> Morphology field
     "height": "height",
@@ -463,7 +448,7 @@ def parse_scene(data: dict, file: str = "<scene>", default_name: str = "scene") 
     physics = _config(top.table("physics"), PhysicsConfig, _PHYSICS_RANGES, {"solver": SOLVERS}, even=("substeps",))
     drive = _config(top.table("drive"), DriveConfig, _DRIVE_RANGES)
     detection = _config(top.table("detection"), DetectionConfig, _DETECTION_RANGES)
-    style = _config(top.table("style"), RiseStyleConfig, _STYLE_RANGES)
+    style = _config(top.table("style"), RiseStyle, _STYLE_RANGES)
     output = _config(top.table("output"), OutputConfig, {"png_every": (0.0, 3600.0)}, {"usd_layout": USD_LAYOUTS})
     raw_events = top.raw("events", [])
     if not isinstance(raw_events, list):
@@ -594,7 +579,7 @@ def build_scene(
             raise SceneError(f"solver = {solver!r}: allowed: {', '.join(SOLVERS)}")
         physics = dataclasses.replace(physics, solver=solver)
     rng = np.random.default_rng(seed)
-    builder = CrowdBuilder(physics, scene.drive, scene.detection, seed=int(rng.integers(2**31)))
+    builder = CrowdBuilder(physics, scene.drive, scene.detection, scene.style, seed=int(rng.integers(2**31)))
 
     draws = {k: rng.uniform(*getattr(ch, k), size=count) for k in _MORPH_KEYS}
     morphs = [Morphology(**{_MORPH_KEYS[k]: float(v[i]) for k, v in draws.items()}) for i in range(count)]

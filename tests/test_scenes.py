@@ -130,3 +130,18 @@ def test_build_overrides(tmp_path):
     s = load_scene(write(tmp_path, BASE))
     with pytest.raises(SceneError, match="solver"):
         build_scene(s, device="cpu", solver="bullet")
+
+
+def test_style_table_reaches_the_model(tmp_path):
+    """A scene's [style] table becomes the per-character style array the rise controller reads."""
+    path = tmp_path / "styled.toml"
+    path.write_text('name = "styled"\nduration = 1.0\n[characters]\ncount = 2\n[style]\nrise_speed = 0.5\ntired = 0.3\n')
+    scene = load_scene(path)
+    assert scene.style.rise_speed == 0.5 and scene.style.tired == 0.3
+    model = build_scene(scene, device="cpu")
+    style = model.style.numpy()
+    assert style.shape == (2, 10)
+    assert (style[:, 0] == 0.5).all() and abs(style[0, 9] - 0.3) < 1e-6
+    path.write_text('name = "styled"\nduration = 1.0\n[style]\nrise_speed = 9.0\n')
+    with pytest.raises(SceneError, match="style.rise_speed"):
+        load_scene(path)
