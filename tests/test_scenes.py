@@ -135,7 +135,9 @@ def test_build_overrides(tmp_path):
 def test_style_table_reaches_the_model(tmp_path):
     """A scene's [style] table becomes the per-character style array the rise controller reads."""
     path = tmp_path / "styled.toml"
-    path.write_text('name = "styled"\nduration = 1.0\n[characters]\ncount = 2\n[style]\nrise_speed = 0.5\ntired = 0.3\n')
+    path.write_text(
+        'name = "styled"\nduration = 1.0\n[characters]\ncount = 2\n[style]\nrise_speed = 0.5\ntired = 0.3\n'
+    )
     scene = load_scene(path)
     assert scene.style.rise_speed == 0.5 and scene.style.tired == 0.3
     model = build_scene(scene, device="cpu")
@@ -143,5 +145,5 @@ def test_style_table_reaches_the_model(tmp_path):
     assert style.shape == (2, 10)
     assert (style[:, 0] == 0.5).all() and abs(style[0, 9] - 0.3) < 1e-6
     path.write_text('name = "styled"\nduration = 1.0\n[style]\nrise_speed = 9.0\n')
-    with pytest.raises(SceneError, match="style.rise_speed"):
+    with pytest.raises(SceneError, match=r"style\.rise_speed"):
         load_scene(path)
