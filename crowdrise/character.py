@@ -33,7 +33,9 @@ _FILTERED_PAIRS = (
 class ContactMaterial:
     """Contact parameters shared by every character shape."""
 
-    def __init__(self, *, mu: float = 1.0, ke: float = 2.0e4, kd: float = 500.0, margin: float = 0.05):
+    def __init__(
+        self, *, mu: float = 1.0, ke: float = 2.0e4, kd: float = 500.0, margin: float = 0.05, skin: float = 0.005
+    ):
         self.mu = mu
         """Coulomb friction coefficient [1]."""
         self.ke = ke
@@ -41,6 +43,9 @@ class ContactMaterial:
         self.kd = kd
         """Contact damping [N·s/m] (penalty solvers only)."""
         self.margin = margin
+        self.skin = skin
+        """Collision skin [m]: contacts resolve this far outside the shape, which keeps fast impacts (~7 mm
+        of travel per step at 4 m/s) from sinking the visible geometry into the ground."""
         """Contact detection gap [m]: contacts closer than this are found ahead of time, so a body that
         falls fast between two collision passes (one per frame) does not sink in before it is caught."""
 
@@ -79,7 +84,12 @@ def add_character_articulation(
         bodies.append(body)
         shape = layout.shapes[i]
         cfg = newton.ModelBuilder.ShapeConfig(
-            density=shape.density, mu=material.mu, ke=material.ke, kd=material.kd, gap=material.margin
+            density=shape.density,
+            mu=material.mu,
+            ke=material.ke,
+            kd=material.kd,
+            gap=material.margin,
+            margin=material.skin,
         )
         xform = wp.transform(wp.vec3(*shape.center), wp.quat_identity())
         if shape.kind == "box":

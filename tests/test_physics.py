@@ -67,18 +67,17 @@ def test_standing_pose_held(lab):
 
 
 def test_dropped_ragdoll_rests_without_penetration(lab):
-    """A dropped ragdoll: no NaN, ground penetration < 1 cm in contact, comes to rest, rest detection fires.
+    """A dropped ragdoll: no NaN, ground penetration < 1 cm at every frame (impact included), comes to rest,
+    rest detection fires.
 
-    The drop hits the ground at ~4 m/s, ~7 mm per 1/600 s step: the impact frame itself may sink up to
-    2 cm before the contact constraints push it out (measured 1.4 cm with XPBD, 4 iterations); from 0.25 s
-    after the first touch on, penetration stays under 1 cm.
+    Dropped with its lowest point 0.5 m up, it lands at ~3 m/s, ~5 mm per 1/600 s step; XPBD (4 iterations)
+    with a 5 mm collision skin keeps the geometry within 9 mm of the ground on the impact frame (measured
+    8.9 mm) and rests it on the skin, just above the ground.
     """
     model, sim, h = lab
     lows = np.array([lowest_point(h["body_q"][f, DROP], model.layouts[DROP]) for f in range(len(h["time"]))])
-    assert lows.min() > -0.02, f"impact penetration {lows.min():.4f} m"
-    touch = int(np.argmax(lows < 0.005))
-    settled = lows[touch + int(0.25 * FPS) :]
-    assert settled.min() > -0.01, f"penetration {settled.min():.4f} m"
+    assert lows.min() > -0.01, f"penetration {lows.min():.4f} m"
+    assert 0.0 < lows[-1] < 0.01, "at rest it lies on its collision skin"
     assert h["phase"][-1, DROP] == RisePhase.RESTING
     rested = sim.metrics()["time_rested"][DROP]
     assert 0.3 < rested < SECONDS
