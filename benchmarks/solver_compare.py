@@ -28,8 +28,8 @@ def _sim(solver: str, device: str, shared: bool, add):
 
 
 def stand_drift(solver, device, shared):
-    model, sim = _sim(solver, device, shared, lambda b: b.add_character())
-    z0 = model.layouts[0].stand_pelvis_height
+    _, sim = _sim(solver, device, shared, lambda b: b.add_character())
+    z0 = float(sim.body_transforms()[0, 0, 2])  # spawn height (the rest pose, on the collision skin)
     drift = 0.0
     for _ in range(120):
         sim.step_frame()

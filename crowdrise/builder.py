@@ -319,7 +319,7 @@ class CrowdBuilder:
             rng = np.random.default_rng(spec.seed)
             if spec.drop_height is None:
                 rot = _quat_about_z(spec.heading)
-                z = lay.stand_pelvis_height
+                z = lay.stand_pelvis_height + material.skin  # stand on the collision skin
             else:
                 lo, hi = lay.dof_lower, lay.dof_upper
                 if spec.lying is None:
