@@ -58,7 +58,10 @@ def test_two_link_ik_reaches_target_through_newton_fk(one, limb):
     l1 = L["upper_arm"] if arm else L["thigh"]
     reach = L["forearm"] - lay.shapes[5].size[0]
     l2 = reach if arm else L["shin"]
-    root = lay.body_origin[root_b]
+    q0 = one.physics.joint_q.numpy()
+    rest = one.physics.state()
+    newton.eval_fk(one.physics, one.physics.joint_q, one.physics.joint_qd, rest)
+    root = rest.body_q.numpy()[root_b, :3].astype(np.float64)  # the spawned rest pose (on the collision skin)
     rng = np.random.default_rng(3)
     targets = []
     for _ in range(6):
@@ -86,7 +89,6 @@ def test_two_link_ik_reaches_target_through_newton_fk(one, limb):
         ],
     )
     angles = out.numpy()
-    q0 = one.physics.joint_q.numpy()
     for t, ang in zip(targets, angles, strict=True):
         q = q0.copy()
         for name, a in zip(names, ang, strict=True):
