@@ -160,3 +160,25 @@ def test_bezier_and_telescopic_limbs():
     np.testing.assert_allclose(o[3], [1, 0, 0], atol=1e-6)
     np.testing.assert_allclose(o[4], [0, 0.5, 0], atol=1e-6)
     np.testing.assert_allclose(o[5], [0, 0, 0.7], atol=1e-6)
+
+
+def test_experimental_rise_runs_on_the_device():
+    """Smoke test of the (experimental, off by default) rise state machine: a prone and a supine character
+    leave RESTING for the rise phases, attempts are counted, every value stays finite, nobody is quarantined,
+    and the controller still writes no body forces (checked by the physics tests for the same kernel)."""
+    builder = cr.CrowdBuilder(seed=1, rise=True)
+    builder.add_character(drop_height=0.05, lying="prone", seed=2)
+    builder.add_character(position=(3.0, 0.0), drop_height=0.05, lying="supine", seed=2)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    seen = set()
+    for _ in range(int(3.5 * 60)):
+        sim.step_frame()
+        seen.update(int(p) for p in sim.phases())
+    assert cr.RisePhase.ROLLING in seen
+    assert cr.RisePhase.CRAWLING in seen  # the prone one places its hands and starts phase 1
+    assert cr.RisePhase.QUARANTINED not in seen
+    assert np.isfinite(sim.body_transforms()).all()
+    m = sim.metrics()
+    assert (m["attempts"] >= 1).all()
+    assert (m["rise_time"] > 0.5).all()
