@@ -13,7 +13,7 @@ from newton.geometry import compute_inertia_shape
 
 from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
-from .humanoid import Morphology, character_layout
+from .humanoid import DOF_NAMES, Morphology, character_layout
 from .model import CrowdModel, EventKind, RisePhase
 
 __all__ = ["CharacterSpec", "CrowdBuilder", "Event"]
@@ -38,6 +38,11 @@ class CharacterSpec:
     lying: str | None = None
     """With ``drop_height``: drop lying ``"prone"``, ``"supine"`` or on the ``"side"`` instead of in a random
     orientation."""
+    pose: tuple = ()
+    """(dof name, angle [rad]) pairs of a standing character's start pose; the trunk is pitched so the left
+    foot is flat, and the body is lowered onto the ground."""
+    start_phase: str | None = None
+    """``"lifting"``: start in the rise's phase 2 (e.g. from a crouch, the paper's arm-less rise)."""
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,8 @@ class CrowdBuilder:
         seed: int | None = None,
         style: RiseStyle | None = None,
         lying: str | None = None,
+        pose: dict[str, float] | None = None,
+        start_phase: str | None = None,
     ) -> int:
         """Adds one character and returns its index.
 
@@ -118,11 +125,19 @@ class CrowdBuilder:
             seed: Seed of the random drop pose (default: drawn from the builder's generator).
             style: Rise style (default: the builder's).
             lying: Drop lying ``"prone"``, ``"supine"`` or on the ``"side"`` (needs ``drop_height``).
+            pose: Start joint angles by DoF name [rad] (standing characters; the trunk is pitched so the left
+                foot is flat and the body is lowered so its lowest point rests on the ground).
+            start_phase: ``"lifting"`` starts the character in the rise's phase 2 (needs ``rise=True``).
         """
         if drop_height is not None and not (0.02 <= drop_height <= 10.0):
             raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
         if lying is not None and (lying not in _LYING or drop_height is None):
             raise ValueError(f"lying = {lying!r} needs a drop_height and one of {', '.join(_LYING)}")
+        for name in pose or {}:
+            if name not in DOF_NAMES:
+                raise ValueError(f"pose: unknown DoF {name!r}; DoFs: {', '.join(DOF_NAMES)}")
+        if start_phase not in (None, "lifting"):
+            raise ValueError(f"start_phase = {start_phase!r}; allowed: 'lifting'")
         spec = CharacterSpec(
             morphology or Morphology(),
             (float(position[0]), float(position[1])),
@@ -131,6 +146,8 @@ class CrowdBuilder:
             int(self.rng.integers(2**31)) if seed is None else int(seed),
             style,
             lying,
+            tuple(sorted((pose or {}).items())),
+            start_phase,
         )
         self.characters.append(spec)
         return len(self.characters) - 1
@@ -320,6 +337,17 @@ class CrowdBuilder:
             if spec.drop_height is None:
                 rot = _quat_about_z(spec.heading)
                 z = lay.stand_pelvis_height + material.skin  # stand on the collision skin
+                if spec.pose:
+                    for name, angle in spec.pose:
+                        k = DOF_NAMES.index(name)
+                        q[i, 7 + k] = np.clip(angle, lay.dof_lower[k], lay.dof_upper[k])
+                    # pitch the pelvis so the left sole is flat: hip flexion − knee flexion + ankle flexion
+                    d = {n: q[i, 7 + DOF_NAMES.index(n)] for n in ("hip_flex_l", "knee_l", "ankle_flex_l")}
+                    pitch = d["hip_flex_l"] - d["knee_l"] + d["ankle_flex_l"]
+                    lean = (0.0, math.sin(0.5 * pitch), 0.0, math.cos(0.5 * pitch))
+                    rot = _quat_mul(_quat_about_z(spec.heading), lean)
+                if spec.start_phase == "lifting":
+                    phase[i] = int(RisePhase.LIFTING)
             else:
                 lo, hi = lay.dof_lower, lay.dof_upper
                 if spec.lying is None:
@@ -333,16 +361,20 @@ class CrowdBuilder:
             q[i, 0:3] = (spec.position[0], spec.position[1], z)
             q[i, 3:7] = rot
         physics.joint_q.assign(q.reshape(-1))
-        dropped = [i for i, spec in enumerate(self.characters) if spec.drop_height is not None]
+        dropped = [i for i, spec in enumerate(self.characters) if spec.drop_height is not None or spec.pose]
         if dropped:
-            # drop_height is the clearance of the lowest point: lift each dropped character to it.
+            # drop_height is the clearance of the lowest point (posed characters: the skin): lift or lower
+            # each such character to it.
             from .measure import lowest_point
 
             state = physics.state()
             newton.eval_fk(physics, physics.joint_q, physics.joint_qd, state)
             body_q = state.body_q.numpy().reshape(n, CrowdModel.body_count, 7)
             for i in dropped:
-                q[i, 2] += self.characters[i].drop_height - lowest_point(body_q[i], layouts[i])
+                clearance = self.characters[i].drop_height
+                if clearance is None:
+                    clearance = material.skin
+                q[i, 2] += clearance - lowest_point(body_q[i], layouts[i])
             physics.joint_q.assign(q.reshape(-1))
         model.initial_phase = phase
 
@@ -454,6 +486,20 @@ def _matrix_quat(R: np.ndarray) -> np.ndarray:
     y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0, R[0, 2] - R[2, 0])
     zq = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0, R[1, 0] - R[0, 1])
     return np.array([x, y, zq, w])
+
+
+def _quat_mul(a, b) -> np.ndarray:
+    """Hamilton product of (x, y, z, w) quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
 
 
 def _random_quat(rng: np.random.Generator) -> np.ndarray:

@@ -547,6 +547,16 @@ def _update_characters(
 
     elif new_phase == LIFTING:
         use_ik = 1
+        if wp.length(h) < 0.5:
+            # spawned straight into phase 2 (e.g. crouched): the model starts where the body is
+            h = heading_of(qP)
+            rise_heading[c] = h
+            rise_pelvis_cmd[c] = P
+            rise_pitch_cmd[c] = wp.atan2(wp.dot(long_axis, h), long_axis[2])
+            for i in range(2):
+                rise_limb_mode[c, i] = LIMB_FREE
+                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
+                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
         feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
         offset = wp.vec3(0.0)
         if com_mapping == 1:

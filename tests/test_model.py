@@ -142,3 +142,27 @@ def test_determinism_same_seed():
     np.testing.assert_array_equal(a, b)
     c = _drop_run(2, 30, shared=True, seed=8)
     assert np.abs(a - c).max() > 1e-3
+
+
+def test_posed_spawn_rests_flat_on_the_ground():
+    """A character spawned in a crouch (``pose``) has its trunk pitched so the soles are flat and is lowered
+    onto its collision skin: its lowest point sits 5 mm up and the CoM starts over the feet polygon."""
+    from crowdrise.measure import lowest_point
+
+    pose = {"hip_flex_l": 2.15, "hip_flex_r": 2.15, "knee_l": 2.0, "knee_r": 2.0}
+    pose |= {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "shoulder_flex_l": 1.5, "shoulder_flex_r": 1.5}
+    builder = cr.CrowdBuilder()
+    builder.add_character(pose=pose)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    bq = sim.body_transforms()[0]
+    assert abs(lowest_point(bq, model.layouts[0]) - 0.005) < 1e-4
+    for foot in (10, 13):
+        up = bq[foot, 3:]  # sole flat: the foot's z axis is vertical
+        from crowdrise.measure import quat_matrix
+
+        assert quat_matrix(up)[2, 2] > 0.999
+    sim.step_frame()
+    assert sim.state.support_distance.numpy()[0] < 0.0
+    with pytest.raises(ValueError, match="unknown DoF"):
+        builder.add_character(pose={"tail": 1.0})
