@@ -552,30 +552,54 @@ def _update_characters(
             h = heading_of(qP)
             rise_heading[c] = h
             rise_pelvis_cmd[c] = P
-            rise_pitch_cmd[c] = wp.atan2(wp.dot(long_axis, h), long_axis[2])
+            rise_pitch_cmd[c] = 0.0  # the squat coordinate is read off the knees below
             for i in range(2):
                 rise_limb_mode[c, i] = LIMB_FREE
                 rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
                 rise_limb_mode[c, 2 + i] = LIMB_PLANTED
-        feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
-        offset = wp.vec3(0.0)
-        if com_mapping == 1:
-            offset = _horizontal(com - P)
-        # phase 2: CoM over the feet (primary), legs toward full extension (secondary)
-        goal = wp.vec3(feet[0] - offset[0], feet[1] - offset[1], ankle_h + leg * 0.985 * style[c, S_LEG_EXT])
-        cmd = rise_pelvis_cmd[c]
-        g_xy = _step_toward(_horizontal(cmd), _horizontal(goal), 2.0 * speed * dt)
-        cz = cmd[2] + wp.clamp(goal[2] - cmd[2], -speed * dt, 0.6 * speed * dt)
-        cmd = wp.vec3(g_xy[0], g_xy[1], cz)
-        lead = cmd - P
-        if wp.length(lead) > 0.15:
-            cmd = P + lead * (0.15 / wp.length(lead))
-        rise_pelvis_cmd[c] = cmd
-        # raise the trunk only as fast as the legs extend
-        lift = wp.clamp((P[2] - ankle_h) / (0.985 * leg), 0.0, 1.0)
-        pitch_goal = wp.min(rise_pitch_cmd[c], 1.4 * (1.0 - smoothstep((lift - 0.55) / 0.4)))
-        rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(pitch_goal - rise_pitch_cmd[c], -1.2 * dt, 0.0)
-        if P[2] > 0.93 * stand_h and tilt < 0.25:
+        # Phase 2 (eq. 1): CoM over the feet support region (primary), legs toward full extension
+        # (secondary). The legs follow one squat coordinate s (0 = deepest crouch, 1 = standing); s grows at
+        # the rise speed only while the CoM is over the feet, and a CoM feedback on the ankles and hips
+        # (ankle and hip strategies) keeps it there, overriding the extension when they conflict.
+        use_ik = 0
+        feet = (
+            0.5
+            * (
+                wp.transform_get_translation(body_q_in[base + FOOT_L])
+                + wp.transform_get_translation(body_q_in[base + FOOT_R])
+            )
+            + h * body_shape_offset[c, FOOT_L][0]
+        )
+        com_ref = com
+        if com_mapping == 0:
+            com_ref = P  # fast mapping: the hip midpoint stands in for the CoM
+        ex_l = wp.dot(com_ref - feet, h)
+        ve = wp.dot(com_vel, h)
+        lat_l = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
+        ey_l = wp.dot(com_ref - feet, lat_l)
+        vy_l = wp.dot(com_vel, lat_l)
+        knee_now = 0.5 * (joint_q_in[c * COORD_COUNT + 7 + HIP_L + 3] + joint_q_in[c * COORD_COUNT + 7 + HIP_R + 3])
+        sq = rise_pitch_cmd[c]  # reused as the squat coordinate s while lifting
+        if phase != LIFTING or sq <= 0.0:
+            sq = wp.clamp(1.0 - knee_now / 2.0, 0.01, 1.0)
+        if support < -0.02 and wp.abs(ex_l) < 0.06 and wp.abs(ve) < 0.15:
+            sq = wp.min(1.0, sq + 0.5 * speed / leg * dt)
+        rise_pitch_cmd[c] = sq
+        d = 1.0 - sq
+        fb = wp.clamp(-(2.5 * ex_l + 0.8 * ve), -0.4, 0.4)
+        fb_y = wp.clamp(-(1.5 * ey_l + 0.4 * vy_l), -0.25, 0.25)
+        for i in range(2):
+            k0 = HIP_L + 7 * i
+            sgn = 1.0 - 2.0 * float(i)
+            desired[k0 + 0] = 2.15 * d + 1.2 * fb  # CoM behind the feet (fb > 0): lean the trunk forward
+            desired[k0 + 3] = 2.0 * d
+            desired[k0 + 4] = 0.43 * d + fb
+            desired[k0 + 5] = sgn * fb_y
+        for i in range(2):
+            k0 = SHOULDER_L + 4 * i
+            desired[k0 + 0] = 1.5 * d  # arms forward as a counterweight while crouched, at the sides at the end
+            desired[k0 + 3] = 0.2
+        if sq >= 0.98 and tilt < 0.25:
             new_phase = STANDING
             rise_stood_timer[c] = 0.0
         elif support_all > 0.15 and wp.length(com_vel) > 0.6:
