@@ -177,16 +177,7 @@ class CrowdBuilder:
         _check_count(count)
         if count * (min_distance**2) > 1.5 * radius * radius:  # random packing fills ~55 % of the disc
             raise ValueError(f"{count} characters {min_distance} m apart do not fit in a disc of radius {radius} m")
-        pts: list[np.ndarray] = []
-        tries = 0
-        while len(pts) < count:
-            tries += 1
-            if tries > 200 * count + 1000:
-                raise ValueError(f"could not place {count} characters {min_distance} m apart in radius {radius} m")
-            p = self.rng.uniform(-radius, radius, 2)
-            if p @ p > radius * radius or any(np.sum((p - q) ** 2) < min_distance**2 for q in pts[-400:]):
-                continue
-            pts.append(p)
+        pts = sample_disc(self.rng, count, radius, min_distance)
         ids = []
         for i, p in enumerate(pts):
             h = float(self.rng.uniform(-math.pi, math.pi))
@@ -393,6 +384,22 @@ class CrowdBuilder:
             if e.character >= n:
                 raise ValueError(f"push targets character {e.character}, but the crowd has {n}")
         return model
+
+
+def sample_disc(rng: np.random.Generator, count: int, radius: float, min_distance: float) -> list[np.ndarray]:
+    """``count`` random points in a disc of ``radius`` [m], at least ``min_distance`` [m] apart (dart throwing
+    against the last 400 accepted points). Raises ValueError when they cannot be placed."""
+    pts: list[np.ndarray] = []
+    tries = 0
+    while len(pts) < count:
+        tries += 1
+        if tries > 200 * count + 1000:
+            raise ValueError(f"could not place {count} characters {min_distance:g} m apart in radius {radius:g} m")
+        p = rng.uniform(-radius, radius, 2)
+        if p @ p > radius * radius or any(np.sum((p - q) ** 2) < min_distance**2 for q in pts[-400:]):
+            continue
+        pts.append(p)
+    return pts
 
 
 def drive_gains(layout, drive: DriveConfig, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -534,17 +534,12 @@ def _positions(ch: CharactersConfig, count: int, rng: np.random.Generator, radiu
         return out
     need = math.sqrt(count * ch.min_distance**2 / 1.2)
     radius = need if ch.radius is None else (ch.radius if radius_fits else max(ch.radius, need))
-    md2 = ch.min_distance**2
-    pts: list[np.ndarray] = []
-    tries = 0
-    while len(pts) < count:
-        tries += 1
-        if tries > 200 * count + 1000:
-            raise SceneError(f"could not place {count} characters {ch.min_distance:g} m apart in radius {radius:g} m")
-        p = rng.uniform(-radius, radius, 2)
-        if p @ p > radius * radius or any(np.sum((p - q) ** 2) < md2 for q in pts[-400:]):
-            continue
-        pts.append(p)
+    from .builder import sample_disc
+
+    try:
+        pts = sample_disc(rng, count, radius, ch.min_distance)
+    except ValueError as e:
+        raise SceneError(str(e)) from None
     return [(float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))) for p in pts]
 
 
