@@ -43,9 +43,10 @@ class DriveConfig:
     """PD servo tuning shared by all characters; gains scale with each DoF's driven inertia."""
 
     stiffness_hz: float = 2.0
-    """Natural frequency of the PD servo around its driven inertia [Hz]: ke = (2π f)^2 · I. 0.2–20."""
+    """Natural frequency of the PD servo around its driven inertia [Hz]: kp = (2π f)^2 · I, capped so the
+    explicit spring stays stable for the lighter side of the joint at dt (see ``builder.drive_gains``). 0.2–20."""
     damping_ratio: float = 0.5
-    """Damping ratio of the servo: kd = 2 ζ (2π f) · I. 0–4."""
+    """Damping ratio of the solver's implicit joint damping: kd = 2 ζ √(kp · I_light). 0–4."""
     falling_tone: float = 0.25
     """Fraction of the standing stiffness kept while falling (protective muscle tone). 0–1."""
     resting_tone: float = 0.08

@@ -182,6 +182,38 @@ def _step_toward(x: wp.vec3, goal: wp.vec3, max_step: float):
 
 
 @wp.func
+def _sole_centre(body_q: wp.array[wp.transform], base: int, forward: wp.vec3, ankle_to_sole: float):
+    """Midpoint of the two soles [m]: feet origins are the ankles, the sole centre is ahead of them."""
+    mid = 0.5 * (
+        wp.transform_get_translation(body_q[base + FOOT_L]) + wp.transform_get_translation(body_q[base + FOOT_R])
+    )
+    return mid + forward * ankle_to_sole
+
+
+@wp.func
+def _advance_swing(
+    limb_target: wp.array2d[wp.vec3],
+    limb_from: wp.array2d[wp.vec3],
+    limb_t: wp.array2d[float],
+    limb_mode: wp.array2d[wp.int32],
+    c: int,
+    i: int,
+    speed: float,
+    min_duration: float,
+    dt: float,
+):
+    """Advances limb ``i``'s Bézier swing (2.5 × the rise speed, at least ``min_duration`` s); plants it at the
+    end. Returns 1 once planted."""
+    dist = wp.length(limb_target[c, i] - limb_from[c, i])
+    duration = wp.max(min_duration, dist / wp.max(2.5 * speed, 0.05))
+    limb_t[c, i] = wp.min(1.0, limb_t[c, i] + dt / duration)
+    if limb_t[c, i] >= 1.0:
+        limb_mode[c, i] = LIMB_PLANTED
+        return 1
+    return 0
+
+
+@wp.func
 def _swivel(pole: wp.vec3, axis: wp.vec3, angle: float):
     """Rotates a pole direction about the limb axis (the paper's swivel-plane style parameter)."""
     n = wp.length(axis)
@@ -434,12 +466,10 @@ def _update_characters(
             done = int(1)
             for i in range(2):
                 if rise_limb_mode[c, i] == LIMB_SWING:
-                    dist = wp.length(rise_limb_target[c, i] - rise_limb_from[c, i])
-                    duration = wp.max(0.5, dist / wp.max(2.5 * speed, 0.05))
-                    rise_limb_t[c, i] = wp.min(1.0, rise_limb_t[c, i] + dt / duration)
-                    if rise_limb_t[c, i] >= 1.0:
-                        rise_limb_mode[c, i] = LIMB_PLANTED
-                    else:
+                    planted = _advance_swing(
+                        rise_limb_target, rise_limb_from, rise_limb_t, rise_limb_mode, c, i, speed, 0.5, dt
+                    )
+                    if planted == 0:
                         done = 0
             # start pose: knees drawn under the hips (hands-and-knees), trunk level, toes tucked; the hips
             # rise as the thighs swing under the body
@@ -531,11 +561,7 @@ def _update_characters(
             rise_stall[c] = 0.0
             rise_best[c] = 1.0e6
         if swinging >= 0:
-            dist = wp.length(rise_limb_target[c, swinging] - rise_limb_from[c, swinging])
-            duration = wp.max(0.35, dist / wp.max(2.5 * speed, 0.05))
-            rise_limb_t[c, swinging] = wp.min(1.0, rise_limb_t[c, swinging] + dt / duration)
-            if rise_limb_t[c, swinging] >= 1.0:
-                rise_limb_mode[c, swinging] = LIMB_PLANTED
+            _advance_swing(rise_limb_target, rise_limb_from, rise_limb_t, rise_limb_mode, c, swinging, speed, 0.35, dt)
         # -- CoM over the feet support region: phase 2
         if support < -0.005 and d_c < 0.2:
             new_phase = LIFTING
@@ -562,14 +588,7 @@ def _update_characters(
         # the rise speed only while the CoM is over the feet, and a CoM feedback on the ankles and hips
         # (ankle and hip strategies) keeps it there, overriding the extension when they conflict.
         use_ik = 0
-        feet = (
-            0.5
-            * (
-                wp.transform_get_translation(body_q_in[base + FOOT_L])
-                + wp.transform_get_translation(body_q_in[base + FOOT_R])
-            )
-            + h * body_shape_offset[c, FOOT_L][0]
-        )
+        feet = _sole_centre(body_q_in, base, h, body_shape_offset[c, FOOT_L][0])
         com_ref = com
         if com_mapping == 0:
             com_ref = P  # fast mapping: the hip midpoint stands in for the CoM
@@ -690,13 +709,7 @@ def _update_characters(
         # Standing balance (ankle strategy): tilt the body back over the feet centre.
         fwd_s = heading_of(qP)
         left = wp.vec3(-fwd_s[1], fwd_s[0], 0.0)
-        foot_mid = 0.5 * (
-            wp.transform_get_translation(body_q_in[base + FOOT_L])
-            + wp.transform_get_translation(body_q_in[base + FOOT_R])
-        )
-        # Feet origins are the ankles; the sole centre is a quarter foot ahead of them.
-        foot_mid += fwd_s * body_shape_offset[c, FOOT_L][0]
-        e = com - foot_mid
+        e = com - _sole_centre(body_q_in, base, fwd_s, body_shape_offset[c, FOOT_L][0])
         ex = wp.dot(e, fwd_s)
         ey = wp.dot(e, left)
         vx = wp.dot(com_vel, fwd_s)
