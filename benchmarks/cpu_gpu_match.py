@@ -36,6 +36,7 @@ def main():
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--check-graph", action="store_true", help="on CUDA, also run without graph capture and compare")
     args = ap.parse_args()
     wp.config.log_level = wp.LOG_WARNING
     model = build(args.device)
@@ -54,7 +55,17 @@ def main():
         "time_rested": m["time_rested"].round(3).tolist(),
         "pelvis_height": bq[:, 0, 2].round(3).tolist(),
         "finite": bool(np.isfinite(bq).all()),
+        "use_graph": bool(sim.use_graph),
     }
+    if args.check_graph and sim.use_graph:
+        # Same model, same launches without capture: a correct graph replays the identical kernel sequence.
+        plain = cr.CrowdSimulator(build(args.device), use_graph=False)
+        t0 = time.perf_counter()
+        plain.run(args.seconds)
+        result["wall_s_no_graph"] = time.perf_counter() - t0
+        diff = np.abs(plain.body_transforms() - bq)
+        result["graph_vs_no_graph_max_abs_diff"] = float(np.nanmax(diff))
+        result["graph_vs_no_graph_phases_equal"] = bool((plain.phases() == sim.phases()).all())
     for k, v in result.items():
         print(f"match.{k} {v}")
     if args.out:

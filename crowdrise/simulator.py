@@ -47,8 +47,17 @@ class CrowdSimulator:
         self.pipeline = None
         self.contacts = None
         if self._uses_newton_contacts:
+            n = model.character_count
+            shapes = model.physics.shape_count
+            # newton sizes SAP's candidate-pair buffer for the all-pairs worst case, N(N-1)/2 per world: 6.6 GB at
+            # 1,024 characters in one world (measured OOM on an H100). A body overlaps its own neighbours and a few
+            # touching characters' bodies, so 64 candidates per shape is ample; overflow is reported by newton.
+            pairs_max = 64 * shapes if model.physics_config.shared_world and n > 1 else None
             self.pipeline = newton.CollisionPipeline(
-                model.physics, broad_phase="sap", rigid_contact_max=model.physics.rigid_contact_max
+                model.physics,
+                broad_phase="sap",
+                rigid_contact_max=model.physics_config.rigid_contact_max or 48 * n,
+                shape_pairs_max=pairs_max,
             )
             self.contacts = self.pipeline.contacts()
         self.frame = 0
