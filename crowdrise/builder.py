@@ -276,7 +276,7 @@ class CrowdBuilder:
             gains.append(cache[spec.morphology][1:3])
         _patch_characters(scene, [cache[s.morphology] for s in self.characters])
         scene.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.friction, ke=2.0e4, kd=500.0))
-        scene.rigid_contact_max = cfg.rigid_contact_max or 48 * n
+        scene.rigid_contact_max = cfg.rigid_contact_max or 128 * n
         physics = scene.finalize(device=device)
 
         model = CrowdModel()

@@ -30,7 +30,8 @@ class PhysicsConfig:
     gravity: float = -9.81
     """Gravity along +Z [m/s^2]."""
     rigid_contact_max: int = 0
-    """Contact buffer size; 0 sizes it from the character count (48 per character)."""
+    """Contact buffer size; 0 sizes it from the character count: 128 per character (a body lying on the ground
+    touches it at up to 4 points per box)."""
 
     @property
     def dt(self) -> float:
@@ -55,6 +56,8 @@ class DriveConfig:
     """Ankle-strategy gain: target ankle angle change per metre of CoM offset from the feet [rad/m]."""
     balance_damping: float = 0.35
     """Ankle-strategy gain on CoM velocity [rad/(m/s)]."""
+    target_rate: float = 2.0
+    """Fastest a PD target may move [rad/s]; phase switches blend instead of snapping. 0.5–20."""
 
 
 @dataclass(frozen=True)

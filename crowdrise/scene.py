@@ -171,6 +171,7 @@ _DRIVE_RANGES = {
     "resting_tone": (0.0, 1.0),
     "balance_gain": (0.0, 20.0),
     "balance_damping": (0.0, 10.0),
+    "target_rate": (0.5, 20.0),
 }
 _DETECTION_RANGES = {
     "fall_tilt_deg": (10.0, 90.0),

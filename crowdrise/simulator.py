@@ -40,6 +40,9 @@ class CrowdSimulator:
         self.state_1: CrowdState = model.state()
         self.state_1.rise = self.state_0.rise  # controller memory is shared (updated in place per character)
         self.control = model.control()
+        # PD targets start at the spawn pose (they move at a bounded rate from there)
+        q = self.state_0.physics.joint_q.numpy().reshape(model.character_count, -1)[:, 7 : 7 + model.dof_count]
+        self.control.dof_target.assign(q.astype(np.float32))
         newton.eval_fk(model.physics, model.physics.joint_q, model.physics.joint_qd, self.state_0.physics)
         self.state_1.physics.assign(self.state_0.physics)
         self.solver = _make_solver(model)
@@ -56,7 +59,7 @@ class CrowdSimulator:
             self.pipeline = newton.CollisionPipeline(
                 model.physics,
                 broad_phase="sap",
-                rigid_contact_max=model.physics_config.rigid_contact_max or 48 * n,
+                rigid_contact_max=model.physics_config.rigid_contact_max or 128 * n,
                 shape_pairs_max=pairs_max,
             )
             self.contacts = self.pipeline.contacts()

@@ -24,6 +24,7 @@ import math
 import warp as wp
 
 from .common import (
+    ABDOMEN,
     BODY_COUNT,
     CHEST,
     COORD_COUNT,
@@ -35,6 +36,8 @@ from .common import (
     PELVIS,
     QD_COUNT,
     SHIN_L,
+    THIGH_L,
+    THIGH_R,
     foot_corners,
     heading_of,
     hull_distance,
@@ -125,6 +128,8 @@ def _apply_pd(
     c: int,
     desired: vec31,
     tone: float,
+    feedforward: vec31,
+    target_step: float,
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
     dof_kp: wp.array2d[float],
@@ -151,14 +156,118 @@ def _apply_pd(
         hi = dof_upper[c, k]
         if theta < lo - 0.05 or theta > hi + 0.05:
             violated = 1.0
-        d = wp.clamp(desired[k], lo, hi)
+        # targets move at a bounded rate, so no phase switch snaps a joint (a snapped knee makes the body hop)
+        prev = dof_target[c, k]
+        d = wp.clamp(prev + wp.clamp(desired[k] - prev, -target_step, target_step), lo, hi)
         limit = dof_torque_limit[c, k]
-        spring = wp.clamp(tone * dof_kp[c, k] * (d - theta), -limit, limit)
+        spring = wp.clamp(feedforward[k] + tone * dof_kp[c, k] * (d - theta), -limit, limit)
         joint_f[vi] = spring
         dof_target[c, k] = d
         dof_torque[c, k] = spring - dof_kd[c, k] * joint_qd[vi]
         peak = wp.max(peak, wp.abs(spring) / wp.max(limit, 1.0e-6))
     return peak, violated
+
+
+vec14 = wp.types.vector(length=14, dtype=wp.float32)
+mat143 = wp.types.matrix(shape=(14, 3), dtype=wp.float32)
+
+# Parent body and first DoF of each body's joint (crowdrise.humanoid: joint b drives body b).
+vec14i = wp.types.vector(length=14, dtype=wp.int32)
+BODY_PARENT = wp.constant(vec14i(-1, 0, 1, 2, 2, 4, 2, 6, 0, 8, 9, 0, 11, 12))
+BODY_DOF_START = wp.constant(vec14i(0, 0, 3, 6, 9, 12, 13, 16, 17, 20, 21, 24, 27, 28))
+BODY_DOF_COUNT = wp.constant(vec14i(0, 3, 3, 3, 3, 1, 3, 1, 3, 1, 3, 3, 1, 3))
+
+
+@wp.func
+def _limb_of(b: int):
+    """Support limb whose chain body ``b`` belongs to: 0/1 arms, 2/3 legs, -1 trunk or head."""
+    limb = int(-1)
+    if b == 4 or b == 5:
+        limb = 0
+    elif b == 6 or b == 7:
+        limb = 1
+    elif b >= 8 and b <= 10:
+        limb = 2
+    elif b >= 11:
+        limb = 3
+    return limb
+
+
+@wp.func
+def _support_torques(
+    c: int,
+    body_q: wp.array[wp.transform],
+    body_com: wp.array[wp.vec3],
+    body_mass: wp.array2d[float],
+    joint_X_p: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_q: wp.array[float],
+    com: wp.vec3,
+    force: wp.vec3,
+    weight: wp.vec4,
+    knee_support: wp.vec2,
+):
+    """Gravity compensation and a virtual force at the CoM, as joint torques through the Jacobian transpose.
+
+    Limbs (and the head) carried by the body get τ = Jᵀ(−m g) of the bodies they hold up. ``force`` [N] is a
+    virtual force on the CoM, shared among the supporting limbs (``weight``: left/right hand, left/right foot,
+    summing to 1); each support's chain from its ground contact to the trunk gets τ = Jᵀ F_i, so the ground
+    reaction, not an assist force, carries the body (Coros et al. 2010). ``knee_support`` marks legs that bear
+    on the knee (the chain is then the hip only). All torques are internal: equal and opposite on the two
+    bodies of a joint. Returns the DoF torques [N·m], shape (31,).
+    """
+    base = c * BODY_COUNT
+    gvec = wp.vec3(0.0, 0.0, -9.81)
+    # subtree mass and first moment of mass, accumulated leaf to root (parents have lower indices)
+    sub_m = vec14()
+    sub_mc = mat143()
+    for b in range(BODY_COUNT):
+        m = body_mass[c, b]
+        p = wp.transform_point(body_q[base + b], body_com[base + b])
+        sub_m[b] = m
+        for k in range(3):
+            sub_mc[b, k] = m * p[k]
+    for i in range(BODY_COUNT - 1):
+        b = BODY_COUNT - 1 - i
+        par = BODY_PARENT[b]
+        sub_m[par] = sub_m[par] + sub_m[b]
+        for k in range(3):
+            sub_mc[par, k] = sub_mc[par, k] + sub_mc[b, k]
+    tau = vec31()
+    for b in range(1, BODY_COUNT):
+        par = BODY_PARENT[b]
+        X_p = body_q[base + par] * joint_X_p[base + b]
+        pivot = wp.transform_get_translation(X_p)
+        limb = _limb_of(b)
+        # carried: hold the subtree's weight up relative to the parent (a supporting limb is carried by the
+        # ground instead; the spine is carried in proportion to the load the legs take)
+        carry = float(1.0)
+        if limb >= 0:
+            if weight[limb] > 0.0:
+                carry = 0.0
+        elif b == ABDOMEN or b == CHEST:
+            carry = 1.0 - weight[0] - weight[1]
+        first = wp.vec3(sub_mc[b, 0], sub_mc[b, 1], sub_mc[b, 2])
+        moment = -carry * wp.cross(first - sub_m[b] * pivot, gvec)
+        # supporting chains (a limb's own chain, and the spine for the hands) carry their share of the force
+        share = float(0.0)
+        if limb >= 0:
+            share = weight[limb]
+            if limb >= 2 and knee_support[limb - 2] > 0.0 and b != THIGH_L and b != THIGH_R:
+                share = 0.0  # below a supporting knee nothing transmits the load
+        elif b == ABDOMEN or b == CHEST:
+            share = weight[0] + weight[1]
+        if share > 0.0:
+            moment = moment - wp.cross(com - pivot, share * force)
+        # world axes of the joint's Euler sequence R = R_a0(q0) R_a1(q1) R_a2(q2)
+        qd0 = c * QD_COUNT + 6 + BODY_DOF_START[b]
+        q0 = c * COORD_COUNT + 7 + BODY_DOF_START[b]
+        R = wp.transform_get_rotation(X_p)
+        for k in range(BODY_DOF_COUNT[b]):
+            a = joint_axis[qd0 + k]
+            tau[BODY_DOF_START[b] + k] = wp.dot(wp.quat_rotate(R, a), moment)
+            R = R * wp.quat_from_axis_angle(a, joint_q[q0 + k])
+    return tau
 
 
 @wp.func
@@ -170,6 +279,16 @@ def _hand_tip(body_q: wp.array[wp.transform], body: int, reach: float):
 @wp.func
 def _horizontal(v: wp.vec3):
     return wp.vec3(v[0], v[1], 0.0)
+
+
+@wp.func
+def _pair_split(x: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """Where the horizontal projection of ``x`` falls on the segment a→b, 0 at ``a`` and 1 at ``b``."""
+    ab = _horizontal(b - a)
+    n2 = wp.dot(ab, ab)
+    if n2 < 1.0e-8:
+        return 0.5
+    return wp.clamp(wp.dot(_horizontal(x - a), ab) / n2, 0.0, 1.0)
 
 
 @wp.func
@@ -226,6 +345,8 @@ def _swivel(pole: wp.vec3, axis: wp.vec3, angle: float):
 def _update_characters(
     # Model:
     body_com: wp.array[wp.vec3],
+    joint_X_p: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
     body_mass: wp.array2d[float],
     body_half_extent: wp.array2d[wp.vec3],
     body_shape_offset: wp.array2d[wp.vec3],
@@ -247,6 +368,7 @@ def _update_characters(
     resting_tone: float,
     balance_gain: float,
     balance_damping: float,
+    target_rate: float,
     rise_enabled: int,
     com_mapping: int,
     dt: float,
@@ -368,7 +490,8 @@ def _update_characters(
         new_phase = QUARANTINED
         metrics_out[c, M_TIME_QUARANTINED] = t
     elif phase == STANDING:
-        if tilt > fall_tilt or support > fall_com_margin:
+        # a hop (no sole corner on the ground) is not a fall; a tilt or the CoM past the feet is
+        if tilt > fall_tilt or (count > 0 and support > fall_com_margin):
             new_phase = FALLING
             if metrics_in[c, M_TIME_FALLEN] < 0.0:
                 metrics_out[c, M_TIME_FALLEN] = t
@@ -380,10 +503,14 @@ def _update_characters(
             rest_timer += dt
         else:
             rest_timer = 0.0
-        if phase == SETTLING and rest_timer >= rest_window:
+        if phase == SETTLING and rest_timer >= rest_window and not (P[2] > 0.85 * stand_h and tilt < 0.3):
             new_phase = RESTING
             if metrics_in[c, M_TIME_RESTED] < 0.0:
                 metrics_out[c, M_TIME_RESTED] = t
+        upright = P[2] > 0.85 * stand_h and tilt < 0.3 and support < 0.0
+        if upright:
+            new_phase = STANDING  # caught itself (or was never down): the standing controller takes over
+            rise_stood_timer[c] = 0.0
         elif phase == RESTING:
             if rest_timer == 0.0 and max_lin > 3.0 * rest_linear_speed:
                 new_phase = SETTLING
@@ -573,53 +700,52 @@ def _update_characters(
 
     elif new_phase == LIFTING:
         use_ik = 1
-        if wp.length(h) < 0.5:
-            # spawned straight into phase 2 (e.g. crouched): the model starts where the body is
-            h = heading_of(qP)
-            rise_heading[c] = h
+        if wp.length(h) < 0.5 or phase != LIFTING:
+            # entering phase 2 (or spawned into it, e.g. crouched): the model starts where the body is
+            if wp.length(h) < 0.5:
+                h = heading_of(qP)
+                rise_heading[c] = h
             rise_pelvis_cmd[c] = P
-            rise_pitch_cmd[c] = 0.0  # the squat coordinate is read off the knees below
+            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            rise_best[c] = rise_pitch_cmd[c]  # trunk pitch at the start of the lift [rad]
+            rise_stall[c] = P[2]  # pelvis height at the start of the lift [m]
             for i in range(2):
                 rise_limb_mode[c, i] = LIMB_FREE
                 rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
                 rise_limb_mode[c, 2 + i] = LIMB_PLANTED
-        # Phase 2 (eq. 1): CoM over the feet support region (primary), legs toward full extension
-        # (secondary). The legs follow one squat coordinate s (0 = deepest crouch, 1 = standing); s grows at
-        # the rise speed only while the CoM is over the feet, and a CoM feedback on the ankles and hips
-        # (ankle and hip strategies) keeps it there, overriding the extension when they conflict.
-        use_ik = 0
+        # Phase 2 (eq. 1): the point mass rises vertically toward full leg extension (secondary) while its
+        # horizontal position is servoed so the CoM stays over the feet support region (primary). The legs
+        # follow by IK from the commanded pelvis; the trunk straightens as the hips rise.
         feet = _sole_centre(body_q_in, base, h, body_shape_offset[c, FOOT_L][0])
         com_ref = com
         if com_mapping == 0:
             com_ref = P  # fast mapping: the hip midpoint stands in for the CoM
-        ex_l = wp.dot(com_ref - feet, h)
-        ve = wp.dot(com_vel, h)
-        lat_l = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
-        ey_l = wp.dot(com_ref - feet, lat_l)
-        vy_l = wp.dot(com_vel, lat_l)
-        knee_now = 0.5 * (joint_q_in[c * COORD_COUNT + 7 + HIP_L + 3] + joint_q_in[c * COORD_COUNT + 7 + HIP_R + 3])
-        sq = rise_pitch_cmd[c]  # reused as the squat coordinate s while lifting
-        if phase != LIFTING or sq <= 0.0:
-            sq = wp.clamp(1.0 - knee_now / 2.0, 0.01, 1.0)
-        if support < -0.02 and wp.abs(ex_l) < 0.06 and wp.abs(ve) < 0.15:
-            sq = wp.min(1.0, sq + 0.5 * speed / leg * dt)
-        rise_pitch_cmd[c] = sq
-        d = 1.0 - sq
-        fb = wp.clamp(-(2.5 * ex_l + 0.8 * ve), -0.4, 0.4)
-        fb_y = wp.clamp(-(1.5 * ey_l + 0.4 * vy_l), -0.25, 0.25)
-        for i in range(2):
-            k0 = HIP_L + 7 * i
-            sgn = 1.0 - 2.0 * float(i)
-            desired[k0 + 0] = 2.15 * d + 1.2 * fb  # CoM behind the feet (fb > 0): lean the trunk forward
-            desired[k0 + 3] = 2.0 * d
-            desired[k0 + 4] = 0.43 * d + fb
-            desired[k0 + 5] = sgn * fb_y
+        err = _horizontal(com_ref - feet)
+        cmd = rise_pelvis_cmd[c]
+        # primary: shift the pelvis against the CoM error (the pelvis carries most of the mass)
+        shift = -0.8 * err - 0.2 * _horizontal(com_vel)
+        if wp.length(shift) > 0.04:
+            shift = shift * (0.04 / wp.length(shift))  # the legs can move the pelvis only so far; lean does the rest
+        target_xy = _horizontal(P) + shift
+        z0 = rise_stall[c]
+        z_top = stand_h  # the legs end straight, as the standing pose has them (no snap when it takes over)
+        z = cmd[2]
+        if support < -0.01 and wp.length(err) < 0.09:
+            # ease into the top so the body arrives at rest over the feet
+            z = wp.min(z_top, z + 0.5 * speed * wp.clamp((z_top - z) / 0.15, 0.2, 1.0) * dt)
+        z = wp.min(z, P[2] + 0.06)  # do not run away from the body
+        cmd = wp.vec3(target_xy[0], target_xy[1], z)
+        rise_pelvis_cmd[c] = cmd
+        s_up = wp.clamp((z - z0) / wp.max(z_top - z0, 0.05), 0.0, 1.0)
+        # trunk: from its start lean to upright; leaning further forward brings a CoM that is behind forward
+        lean = rise_best[c] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * wp.dot(err, h), -0.2, 0.3)
+        rise_pitch_cmd[c] = wp.clamp(lean, -0.1, 1.4)
         for i in range(2):
             k0 = SHOULDER_L + 4 * i
-            desired[k0 + 0] = 1.5 * d  # arms forward as a counterweight while crouched, at the sides at the end
+            desired[k0 + 0] = 1.5 * (1.0 - s_up)  # arms forward as a counterweight, at the sides at the end
             desired[k0 + 3] = 0.2
-        if sq >= 0.98 and tilt < 0.25:
-            new_phase = STANDING
+        if s_up >= 0.85 and P[2] > 0.85 * stand_h and tilt < 0.3 and support < -0.02:
+            new_phase = STANDING  # the standing pose finishes the extension at the bounded target rate
             rise_stood_timer[c] = 0.0
         elif support_all > 0.15 and wp.length(com_vel) > 0.6:
             new_phase = FALLING
@@ -650,7 +776,12 @@ def _update_characters(
             desired[k0 + 1] = abduct
             desired[k0 + 2] = rot
             desired[k0 + 3] = knee
-            shin_q = wp.transform_get_rotation(body_q_in[base + SHIN_L + 3 * i])
+            # the ankle holds the foot flat under the *commanded* shin, so it stiffens the shin's lean (a
+            # flat-foot target from the measured shin would leave the body balanced on a free pivot)
+            qd_hip = c * QD_COUNT + 6 + k0
+            shin_q = qD
+            for k in range(4):
+                shin_q = shin_q * wp.quat_from_axis_angle(joint_axis[qd_hip + k], desired[k0 + k])
             a0, a1, a2 = ankle_angles(shin_q, flat_foot(h), sgn)
             desired[k0 + 4] = a0
             desired[k0 + 5] = a1
@@ -659,6 +790,8 @@ def _update_characters(
             sgn = 1.0 - 2.0 * float(i)
             k0 = SHOULDER_L + 4 * i
             mode = rise_limb_mode[c, i]
+            if mode == LIMB_FREE and new_phase == LIFTING:
+                continue
             if mode == LIMB_FREE:
                 desired[k0 + 0] = 0.1
                 desired[k0 + 1] = 0.08
@@ -705,6 +838,61 @@ def _update_characters(
     elif new_phase == QUARANTINED:
         tone = 0.0
 
+    # ------------------------------------------------------------------ support: gravity compensation (§6)
+    weight = wp.vec4(0.0)
+    knee_support = wp.vec2(0.0)
+    bearing = int(0)
+    foot_l = wp.transform_get_translation(body_q_in[base + FOOT_L])
+    foot_r = wp.transform_get_translation(body_q_in[base + FOOT_R])
+    feet_share = float(1.0)
+    if new_phase == CRAWLING or (new_phase == ROLLING and rise_stage[c] == 1):
+        bearing = 1
+        n_planted = float(0.0)
+        hands = wp.vec3(0.0)
+        for i in range(2):
+            if rise_limb_mode[c, i] == LIMB_PLANTED:
+                n_planted += 1.0
+                hands += rise_limb_target[c, i]
+        if n_planted > 0.0:
+            hands = hands / n_planted
+            knees = 0.5 * (
+                wp.transform_get_translation(body_q_in[base + SHIN_L])
+                + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
+            )
+            rear = 0.5 * (foot_l + foot_r)
+            if new_phase == ROLLING:
+                rear = knees
+                knee_support = wp.vec2(1.0, 1.0)
+            # the share of the weight on the hands grows as the CoM gets closer to them
+            hand_share = _pair_split(com, rear, hands)
+            for i in range(2):
+                if rise_limb_mode[c, i] == LIMB_PLANTED:
+                    weight[i] = hand_share / n_planted
+            feet_share = 1.0 - hand_share
+    elif new_phase == STANDING or new_phase == LIFTING:
+        bearing = 1
+    if bearing == 1:
+        right = _pair_split(com, foot_l, foot_r)
+        weight[2] = feet_share * (1.0 - right)
+        weight[3] = feet_share * right
+    ff = vec31()
+    if bearing == 1:
+        ff = _support_torques(
+            c,
+            body_q_in,
+            body_com,
+            body_mass,
+            joint_X_p,
+            joint_axis,
+            joint_q_in,
+            com,
+            # weight support plus CoM damping: without the damping the weight support adds to the legs'
+            # extension and the body overshoots the top of a rise (a hop)
+            mass * (wp.vec3(0.0, 0.0, 9.81) - 12.0 * com_vel),
+            weight,
+            knee_support,
+        )
+
     if new_phase == STANDING:
         # Standing balance (ankle strategy): tilt the body back over the feet centre.
         fwd_s = heading_of(qP)
@@ -716,8 +904,12 @@ def _update_characters(
         vy = wp.dot(com_vel, left)
         pitch_b = wp.clamp(-(balance_gain * ex + balance_damping * vx), -0.4, 0.4)
         roll_b = wp.clamp(-(balance_gain * ey + balance_damping * vy), -0.3, 0.3)
-        desired[ANKLE_FLEX_L] = pitch_b
-        desired[ANKLE_FLEX_R] = pitch_b
+        # soft knees: a knee locked at its limit turns every extension into a jolt (the body hops)
+        for i in range(2):
+            desired[HIP_L + 7 * i] = 0.05
+            desired[HIP_L + 7 * i + 3] = 0.1
+        desired[ANKLE_FLEX_L] = 0.05 + pitch_b
+        desired[ANKLE_FLEX_R] = 0.05 + pitch_b
         desired[ANKLE_INVERT_L] = roll_b
         desired[ANKLE_INVERT_R] = -roll_b
         # "stood up": pelvis >= 0.9 standing height, torso within 15 deg, CoM inside the feet polygon, for 2 s
@@ -750,6 +942,8 @@ def _update_characters(
         c,
         desired,
         tone,
+        ff,
+        target_rate * dt,
         joint_q_in,
         joint_qd_in,
         dof_kp,
@@ -776,6 +970,8 @@ def update_characters(model, state_in, state_out, control):
         dim=model.character_count,
         inputs=[
             model.physics.body_com,
+            model.physics.joint_X_p,
+            model.physics.joint_axis,
             model.body_mass,
             model.body_half_extent,
             model.body_shape_offset,
@@ -797,6 +993,7 @@ def update_characters(model, state_in, state_out, control):
             drv.resting_tone,
             drv.balance_gain,
             drv.balance_damping,
+            drv.target_rate,
             int(model.rise_enabled),
             int(model.com_mapping),
             model.dt,
