@@ -127,7 +127,8 @@ class CrowdBuilder:
             lying: Drop lying ``"prone"``, ``"supine"`` or on the ``"side"`` (needs ``drop_height``).
             pose: Start joint angles by DoF name [rad] (standing characters; the trunk is pitched so the left
                 foot is flat and the body is lowered so its lowest point rests on the ground).
-            start_phase: ``"lifting"`` starts the character in the rise's phase 2 (needs ``rise=True``).
+            start_phase: ``"lifting"`` starts the character in the rise's phase 2, ``"crawling"`` in phase 1 with its
+                hands and feet planted where they are (needs ``rise=True``; for testing one phase in isolation).
         """
         if drop_height is not None and not (0.02 <= drop_height <= 10.0):
             raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
@@ -136,8 +137,8 @@ class CrowdBuilder:
         for name in pose or {}:
             if name not in DOF_NAMES:
                 raise ValueError(f"pose: unknown DoF {name!r}; DoFs: {', '.join(DOF_NAMES)}")
-        if start_phase not in (None, "lifting"):
-            raise ValueError(f"start_phase = {start_phase!r}; allowed: 'lifting'")
+        if start_phase not in (None, "lifting", "crawling"):
+            raise ValueError(f"start_phase = {start_phase!r}; allowed: 'lifting', 'crawling'")
         spec = CharacterSpec(
             morphology or Morphology(),
             (float(position[0]), float(position[1])),
@@ -337,8 +338,8 @@ class CrowdBuilder:
                     pitch = d["hip_flex_l"] - d["knee_l"] + d["ankle_flex_l"]
                     lean = (0.0, math.sin(0.5 * pitch), 0.0, math.cos(0.5 * pitch))
                     rot = _quat_mul(_quat_about_z(spec.heading), lean)
-                if spec.start_phase == "lifting":
-                    phase[i] = int(RisePhase.LIFTING)
+                if spec.start_phase is not None:
+                    phase[i] = int(RisePhase[spec.start_phase.upper()])
             else:
                 lo, hi = lay.dof_lower, lay.dof_upper
                 if spec.lying is None:

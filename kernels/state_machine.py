@@ -623,6 +623,20 @@ def _update_characters(
 
     elif new_phase == CRAWLING:
         use_ik = 1
+        if wp.length(h) < 0.5:
+            # spawned into phase 1: hands and feet are planted where they are
+            h = heading_of(qP)
+            rise_heading[c] = h
+            rise_pelvis_cmd[c] = P
+            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            rise_best[c] = 1.0e6
+            rise_stall[c] = 0.0
+            rise_limb_target[c, 0] = _horizontal(tip_l)
+            rise_limb_target[c, 1] = _horizontal(tip_r)
+            for i in range(2):
+                rise_limb_mode[c, i] = LIMB_PLANTED
+                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
+                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
         feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
         # -- low-dimensional model (eq. 1, phase 1): limbs within [min, max] (primary), point mass over the
         #    feet support region (secondary). Fixed iterations; primary constraints projected last.
