@@ -117,6 +117,7 @@ L_SHOULDER_Z = wp.constant(8)
 
 vec31 = wp.types.vector(length=31, dtype=wp.float32)
 
+JUST_ROSE = wp.constant(9)  # rise_stage value between the end of phase 2 and the end of the support fade
 ROLL_TIMEOUT = wp.constant(4.0)
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
@@ -760,6 +761,7 @@ def _update_characters(
             desired[k0 + 3] = 0.2
         if s_up >= 0.85 and P[2] > 0.85 * stand_h and tilt < 0.3 and support < -0.02:
             new_phase = STANDING  # the standing pose finishes the extension at the bounded target rate
+            rise_stage[c] = JUST_ROSE
             rise_stood_timer[c] = 0.0
         elif support_all > 0.15 and wp.length(com_vel) > 0.6:
             new_phase = FALLING
@@ -859,6 +861,7 @@ def _update_characters(
     foot_l = wp.transform_get_translation(body_q_in[base + FOOT_L])
     foot_r = wp.transform_get_translation(body_q_in[base + FOOT_R])
     feet_share = float(1.0)
+    gc_scale = float(1.0)
     if new_phase == CRAWLING or (new_phase == ROLLING and rise_stage[c] == 1):
         bearing = 1
         n_planted = float(0.0)
@@ -883,8 +886,13 @@ def _update_characters(
                 if rise_limb_mode[c, i] == LIMB_PLANTED:
                     weight[i] = hand_share / n_planted
             feet_share = 1.0 - hand_share
-    elif new_phase == STANDING or new_phase == LIFTING:
+    elif new_phase == LIFTING:
         bearing = 1
+    elif new_phase == STANDING and rise_stage[c] == JUST_ROSE and phase_time < 1.5:
+        # just stood up: the support fades out over 1.5 s, after which the PD pose and the ankle strategy hold
+        # the stance alone (held longer, it makes the feet creep sideways: measured)
+        bearing = 1
+        gc_scale = 1.0 - phase_time / 1.5
     if bearing == 1:
         right = _pair_split(com, foot_l, foot_r)
         weight[2] = feet_share * (1.0 - right)
@@ -906,6 +914,7 @@ def _update_characters(
             weight,
             knee_support,
         )
+        ff = gc_scale * ff
 
     if new_phase == STANDING:
         # Standing balance (ankle strategy): tilt the body back over the feet centre.

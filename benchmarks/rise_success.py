@@ -1,0 +1,174 @@
+"""Rise success: fallen characters made by real perturbations, each left to pick itself up.
+
+    python benchmarks/rise_success.py --trials 256 --seed 0 --device cpu --out benchmarks/results/rise_cpu.json
+
+Each trial is one character in its own world, body height 0.8–1.2× and mass 0.7–1.4× of nominal, knocked
+down by one of: a push from a random direction, a trip (the foot pulled back under a forward push), a radial
+blast, a drop from a random orientation, or lying prone, supine or on its side. The rise controller is on.
+A trial succeeds when the character *stood up* (pelvis ≥ 0.9 × standing height, torso within 15°, CoM over
+the feet, held 2 s — measured on the device). ``--start crouch`` instead spawns every character crouched in
+the rise's phase 2 (feet flat, hands free) and measures that phase alone.
+
+Prints flat ``name.metric value`` lines and writes a JSON file with the summary and one record per trial.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+
+import numpy as np
+import warp as wp
+
+import crowdrise as cr
+
+KINDS = ("push", "trip", "blast", "drop", "prone", "supine", "side")
+NOMINAL = cr.Morphology()
+
+
+def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0):
+    rng = np.random.default_rng(seed)
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True)
+    records = []
+    cols = max(1, int(math.ceil(math.sqrt(trials))))
+    for i in range(trials):
+        height = NOMINAL.height * rng.uniform(0.8, 1.2)
+        mass = NOMINAL.mass * rng.uniform(0.7, 1.4)
+        morph = cr.Morphology(height=height, mass=mass)
+        pos = (spacing * (i % cols), spacing * (i // cols))
+        heading = rng.uniform(-math.pi, math.pi)
+        kind = "crouch" if start == "crouch" else KINDS[i % len(KINDS)]
+        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
+        if kind == "crouch":
+            hip = rng.uniform(1.75, 2.0)
+            knee = hip - rng.uniform(0.25, 0.35)
+            pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "shoulder_flex_l": 1.5, "shoulder_flex_r": 1.5}
+            pose.update(hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee)
+            builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="lifting")
+            rec.update(hip_flex=round(hip, 3), knee=round(knee, 3))
+        elif kind in ("prone", "supine", "side"):
+            builder.add_character(morph, position=pos, heading=heading, drop_height=0.05, lying=kind, seed=seed + i)
+        elif kind == "drop":
+            builder.add_character(
+                morph, position=pos, heading=heading, drop_height=rng.uniform(0.1, 0.6), seed=seed + i
+            )
+        else:
+            builder.add_character(morph, position=pos, heading=heading)
+            a = rng.uniform(-math.pi, math.pi)
+            d = np.array([math.cos(a), math.sin(a), 0.0])
+            scale = mass / NOMINAL.mass
+            if kind == "push":
+                builder.add_push(time=0.5, force=tuple(500.0 * scale * d), duration=0.2, character=i, body="chest")
+            elif kind == "trip":
+                builder.add_push(time=0.5, force=tuple(-400.0 * scale * d), duration=0.1, character=i, body="foot_l")
+                builder.add_push(time=0.5, force=tuple(300.0 * scale * d), duration=0.2, character=i, body="chest")
+            else:
+                center = (pos[0] - 0.8 * d[0], pos[1] - 0.8 * d[1], 0.3)
+                builder.add_blast(center=center, time=0.5, magnitude=60.0 * scale, radius=1.5, duration=0.15)
+            rec["direction_rad"] = round(a, 4)
+        records.append(rec)
+    return builder.finalize(device=device), records
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=256)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--seconds", type=float, default=25.0, help="simulated time per trial [s]")
+    ap.add_argument("--start", choices=("fallen", "crouch"), default="fallen")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    if args.trials < 1:
+        ap.error("--trials must be >= 1")
+    wp.config.log_level = wp.LOG_WARNING
+    device = wp.get_device(args.device)
+    t0 = time.perf_counter()
+    model, records = build(args.trials, args.seed, args.device, args.start)
+    build_s = time.perf_counter() - t0
+    sim = cr.CrowdSimulator(model)
+    n = model.character_count
+    first_standing = np.full(n, -1.0)
+    frames = int(round(args.seconds * model.physics_config.fps))
+    t0 = time.perf_counter()
+    for f in range(frames):
+        sim.step_frame()
+        if args.start == "crouch":
+            ph = sim.phases()
+            hit = (ph == int(cr.RisePhase.STANDING)) & (first_standing < 0)
+            first_standing[hit] = sim.time
+        if f % max(1, frames // 10) == 0:
+            counts = sim.phase_counts()
+            print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
+    wall = time.perf_counter() - t0
+    m = sim.metrics()
+    phases = sim.phases()
+    pelvis = sim.body_transforms()[:, 0, 2]
+    stand_h = model.character_stand_pelvis_height.numpy()
+    times = []
+    for i, rec in enumerate(records):
+        row = {k: float(np.round(v[i], 4)) for k, v in m.items()}
+        rec.update(row)
+        rec["final_phase"] = cr.RisePhase(int(phases[i])).name
+        rec["final_pelvis_ratio"] = round(float(pelvis[i] / stand_h[i]), 4)
+        if args.start == "crouch":
+            ok = rec["final_phase"] == "STANDING" and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
+            tts = float(first_standing[i]) if ok else None
+        else:
+            fell = m["time_fallen"][i] >= 0.0
+            rec["fell"] = bool(fell)
+            ok = bool(fell and m["time_stood"][i] >= 0.0)
+            # time to stand: from coming to rest (the paper waits for rest) to the start of the 2 s stood hold
+            tts = float(m["time_stood"][i] - m["time_rested"][i]) if ok else None
+        rec["success"] = bool(ok)
+        rec["time_to_stand_s"] = None if tts is None else round(tts, 4)
+        if tts is not None:
+            times.append(tts)
+    valid = [r for r in records if r.get("fell", True)]
+    successes = [r for r in valid if r["success"]]
+    rise_t = np.array([r["rise_time"] for r in valid])
+    bal = np.array([r["balanced_time"] for r in valid])
+    slip = np.array([r["support_slip"] for r in valid])
+    summary = {
+        "benchmark": "rise_success",
+        "start": args.start,
+        "device": device.name if device.is_cuda else f"cpu ({platform.processor() or platform.machine()})",
+        "date": time.strftime("%Y-%m-%d"),
+        "warp": wp.__version__,
+        "dt": model.dt,
+        "seconds": args.seconds,
+        "seed": args.seed,
+        "trials": len(records),
+        "valid_trials": len(valid),
+        "success_rate": len(successes) / max(1, len(valid)),
+        "time_to_stand_median_s": float(np.median(times)) if times else None,
+        "time_to_stand_p95_s": float(np.percentile(times, 95)) if times else None,
+        "balanced_fraction": float(bal.sum() / rise_t.sum()) if rise_t.sum() > 0 else None,
+        "slip_median_m": float(np.median(slip)) if len(slip) else None,
+        "quarantined": int((m["time_quarantined"] >= 0).sum()),
+        "success_by_kind": {
+            k: float(np.mean([r["success"] for r in valid if r["kind"] == k]))
+            for k in sorted({r["kind"] for r in valid})
+        },
+        "build_s": build_s,
+        "wall_s": wall,
+        "records": records,
+    }
+    for k, v in summary.items():
+        if k == "records":
+            continue
+        if isinstance(v, dict):
+            for kk, vv in v.items():
+                print(f"rise.{k}.{kk} {vv}")
+        else:
+            print(f"rise.{k} {v}")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(summary, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
