@@ -647,7 +647,10 @@ def _update_characters(
         leg_min = 0.3 * leg
         # sit back over the feet (heels) rather than piking: the legs are strong, the arms are not
         z_pref = ankle_h + 0.42 * leg * style[c, S_COM_HEIGHT]
-        goal = wp.vec3(feet[0], feet[1], z_pref)
+        # the point mass is the CoM: the pelvis goal carries the CoM over the feet (its offset from the pelvis
+        # kept), the model's limb constraints are on the pelvis
+        to_feet = _horizontal(feet - com)
+        goal = wp.vec3(P[0] + to_feet[0], P[1] + to_feet[1], z_pref)
         cm = rise_pelvis_cmd[c]
         # keep the point mass on the line between the hands and the feet (no sideways drift)
         lat_axis = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
@@ -672,8 +675,11 @@ def _update_characters(
         to_shoulder = shoulder_goal - cmd
         pitch_goal = wp.clamp(wp.atan2(wp.dot(to_shoulder, h), to_shoulder[2]), 0.2, 2.0)
         rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(pitch_goal - rise_pitch_cmd[c], -0.4 * dt, 0.4 * dt)
+        # a rounded back brings the shoulders down toward the hands
+        desired[LUMBAR_FLEX] = 0.35
+        desired[THORAX_FLEX] = 0.3
         # -- progress and support-hand swaps
-        d_c = wp.length(_horizontal(cmd - feet))
+        d_c = wp.max(support, 0.0) + 0.25 * wp.length(to_feet)  # CoM distance to the feet support region
         if d_c < rise_best[c] - 0.01:
             rise_best[c] = d_c
             rise_stall[c] = 0.0
@@ -705,7 +711,7 @@ def _update_characters(
         if swinging >= 0:
             _advance_swing(rise_limb_target, rise_limb_from, rise_limb_t, rise_limb_mode, c, swinging, speed, 0.35, dt)
         # -- CoM over the feet support region: phase 2
-        if support < -0.005 and d_c < 0.2:
+        if support < -0.04 and wp.length(com_vel) < 0.3:
             new_phase = LIFTING
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
@@ -813,13 +819,20 @@ def _update_characters(
                 desired[k0 + 1] = 0.08
                 desired[k0 + 3] = 0.25
             else:
-                shoulder = cmd + wp.quat_rotate(qD, wp.vec3(0.0, sgn * shoulder_y, shoulder_dz))
+                # the shoulder and chest where the commanded pelvis pose would carry them (the spine may be bent)
+                dq = qD * wp.quat_inverse(qP)
+                X_chest = body_q_in[base + CHEST]
+                chest_des = dq * wp.transform_get_rotation(X_chest)
+                shoulder_now = wp.transform_point(X_chest, wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
+                shoulder = cmd + wp.quat_rotate(dq, shoulder_now - P)
                 target = rise_limb_target[c, i]
                 if mode == LIMB_SWING:
                     target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
                 target = target + wp.vec3(0.0, 0.0, r_hand)
                 pole = _swivel(-fwd, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
-                flex, abduct, rot, elbow, _forearm_dir = limb_ik(shoulder, target, upper_arm, reach, qD, pole, sgn, 1.0)
+                flex, abduct, rot, elbow, _forearm_dir = limb_ik(
+                    shoulder, target, upper_arm, reach, chest_des, pole, sgn, 1.0
+                )
                 desired[k0 + 0] = flex
                 desired[k0 + 1] = abduct
                 desired[k0 + 2] = rot

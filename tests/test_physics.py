@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import newton
 import numpy as np
 import pytest
 import warp as wp
@@ -110,9 +111,10 @@ def test_blast_topples_ring(lab):
 
 def test_controller_writes_no_body_forces(lab):
     """Only the scene's perturbations appear in body_f: the controller writes joint torques only."""
-    model, sim, _ = lab
+    model, _, _ = lab
+    # the spawn state: the blast ring stands inside the blast radius (after the run it has been thrown clear)
     s_in, s_out = model.state(), model.state()
-    s_in.assign(sim.state)
+    newton.eval_fk(model.physics, model.physics.joint_q, model.physics.joint_qd, s_in.physics)
     control = model.control()
     wp.copy(s_in.time, wp.array([1.05], dtype=float, device=model.device))  # inside the blast window
     s_in.physics.clear_forces()

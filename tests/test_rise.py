@@ -1,0 +1,98 @@
+"""The rise controller's phase 2 on the CPU device: crouched characters of three sizes stand up by joint torques
+alone and stay standing; one pushed mid-rise falls, settles and tries again; the controller writes no body force.
+
+The full rise from lying (phases 0 and 1) is experimental and measured by ``benchmarks/rise_success.py``, not
+asserted here.
+"""
+
+from __future__ import annotations
+
+import newton
+import numpy as np
+import pytest
+import warp as wp
+
+import crowdrise as cr
+from crowdrise.kernels import apply_events, update_characters
+
+SIZES = (0.85, 1.0, 1.15)
+CROUCH = {
+    "hip_flex_l": 1.9,
+    "hip_flex_r": 1.9,
+    "knee_l": 1.6,
+    "knee_r": 1.6,
+    "ankle_flex_l": 0.43,
+    "ankle_flex_r": 0.43,
+    "shoulder_flex_l": 1.5,
+    "shoulder_flex_r": 1.5,
+}
+SECONDS = 6.5
+PUSHED = len(SIZES)
+
+
+def _morph(scale: float) -> cr.Morphology:
+    nominal = cr.Morphology()
+    return cr.Morphology(height=nominal.height * scale, mass=nominal.mass * scale**2.5)
+
+
+@pytest.fixture(scope="module")
+def rise():
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=5, rise=True)
+    for i, s in enumerate(SIZES):
+        builder.add_character(_morph(s), position=(3.0 * i, 0.0), pose=CROUCH, start_phase="lifting")
+    builder.add_character(position=(3.0 * PUSHED, 0.0), pose=CROUCH, start_phase="lifting")
+    # mid-rise (phase 2 takes ~2 s from this crouch): a shove from behind
+    builder.add_push(time=0.8, force=(700.0, 0.0, 0.0), duration=0.25, character=PUSHED, body="chest")
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    phases, pelvis = [], []
+    for _ in range(int(SECONDS * model.physics_config.fps)):
+        sim.step_frame()
+        phases.append(sim.phases().copy())
+        pelvis.append(sim.body_transforms()[:, 0, 2].copy())
+    return model, sim, np.array(phases), np.array(pelvis)
+
+
+def test_crouched_characters_of_three_sizes_stand_up_and_stay_standing(rise):
+    model, sim, phases, pelvis = rise
+    fps = model.physics_config.fps
+    stand = model.character_stand_pelvis_height.numpy()
+    last = slice(len(phases) - 2 * fps, None)  # the final 2 s
+    for c in range(len(SIZES)):
+        assert (phases[last, c] == cr.RisePhase.STANDING).all(), f"size {SIZES[c]}: {cr.RisePhase(phases[-1, c])}"
+        assert (pelvis[last, c] >= 0.9 * stand[c]).all(), f"size {SIZES[c]} pelvis {pelvis[-1, c]:.3f}"
+    m = sim.metrics()
+    assert (m["attempts"][: len(SIZES)] == 0).all()
+    assert (m["time_quarantined"] < 0).all()
+    assert (m["peak_torque_ratio"] <= 1.0 + 1e-5).all(), "torques stay inside each character's strength"
+
+
+def test_pushed_mid_rise_falls_settles_and_tries_again(rise):
+    _, sim, phases, _ = rise
+    seq = phases[:, PUSHED]
+    seen = [int(p) for i, p in enumerate(seq) if i == 0 or p != seq[i - 1]]
+    assert seen[0] == cr.RisePhase.LIFTING
+    i_fall = seen.index(cr.RisePhase.FALLING)
+    assert cr.RisePhase.SETTLING in seen[i_fall:]
+    assert cr.RisePhase.ROLLING in seen[i_fall:], f"no new attempt: {[cr.RisePhase(p).name for p in seen]}"
+    assert sim.metrics()["attempts"][PUSHED] >= 1
+
+
+def test_rise_controller_writes_no_body_forces(rise):
+    """While characters rise, update_characters leaves body_f untouched (joint torques only)."""
+    model, _, _, _ = rise
+    s_in, s_out = model.state(), model.state()
+    newton.eval_fk(model.physics, model.physics.joint_q, model.physics.joint_qd, s_in.physics)
+    control = model.control()
+    wp.copy(s_in.time, wp.array([0.9], dtype=float, device=model.device))  # inside the push
+    s_in.physics.clear_forces()
+    apply_events(model, s_in)
+    events_only = s_in.physics.body_f.numpy().copy()
+    assert np.abs(events_only).sum() > 0.0
+    update_characters(model, s_in, s_out, control)
+    assert (s_out.phase.numpy() == cr.RisePhase.LIFTING).all()
+    np.testing.assert_array_equal(s_in.physics.body_f.numpy(), events_only)
+    np.testing.assert_array_equal(s_out.physics.body_f.numpy(), 0.0)
+    torque = control.physics.joint_f.numpy().reshape(model.character_count, -1)
+    assert np.abs(torque[:, :6]).max() == 0.0, "root DoFs must not be actuated"
+    assert np.abs(torque[:, 6:]).max() > 1.0, "the rise does actuate the joints"
