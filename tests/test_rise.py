@@ -26,7 +26,7 @@ CROUCH = {
     "shoulder_flex_l": 1.5,
     "shoulder_flex_r": 1.5,
 }
-SECONDS = 6.5
+SECONDS = 8.0
 PUSHED = len(SIZES)
 
 
@@ -55,7 +55,7 @@ def rise():
 
 def test_crouched_characters_of_three_sizes_stand_up_and_stay_standing(rise):
     model, sim, phases, pelvis = rise
-    fps = model.physics_config.fps
+    fps = int(model.physics_config.fps)
     stand = model.character_stand_pelvis_height.numpy()
     last = slice(len(phases) - 2 * fps, None)  # the final 2 s
     for c in range(len(SIZES)):
