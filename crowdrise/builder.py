@@ -409,7 +409,7 @@ def drive_gains(layout, drive: DriveConfig, dt: float) -> tuple[np.ndarray, np.n
     damps the light side (the solver integrates it implicitly)."""
     omega = 2.0 * math.pi * drive.stiffness_hz
     light = layout.dof_inertia_light
-    kp = np.minimum(omega * omega * layout.dof_inertia, 0.81 * light / (dt * dt))
+    kp = np.minimum(omega * omega * layout.dof_inertia, 0.1 * light / (dt * dt))
     kd = 2.0 * drive.damping_ratio * np.sqrt(kp * light)
     return kp, kd
 
