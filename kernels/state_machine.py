@@ -721,7 +721,7 @@ def _update_characters(
 
     elif new_phase == LIFTING:
         use_ik = 1
-        if wp.length(h) < 0.5 or phase != LIFTING:
+        if wp.length(h) < 0.5 or phase != LIFTING or phase_time_in[c] == 0.0:
             # entering phase 2 (or spawned into it, e.g. crouched): the model starts where the body is
             if wp.length(h) < 0.5:
                 h = heading_of(qP)
@@ -730,6 +730,9 @@ def _update_characters(
             rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
             rise_best[c] = rise_pitch_cmd[c]  # trunk pitch at the start of the lift [rad]
             rise_stall[c] = P[2]  # pelvis height at the start of the lift [m]
+            # spine flexion at the start of the lift [rad] (the hands are free: their swing slot is unused)
+            q_spine = c * COORD_COUNT + 7
+            rise_limb_from[c, 0] = wp.vec3(joint_q_in[q_spine + LUMBAR_FLEX], joint_q_in[q_spine + THORAX_FLEX], 0.0)
             for i in range(2):
                 rise_limb_mode[c, i] = LIMB_FREE
                 rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
@@ -761,6 +764,10 @@ def _update_characters(
         # trunk: from its start lean to upright; leaning further forward brings a CoM that is behind forward
         lean = rise_best[c] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * wp.dot(err, h), -0.2, 0.3)
         rise_pitch_cmd[c] = wp.clamp(lean, -0.1, 1.4)
+        # a back rounded at the start (phase 1 reaches down to the hands) unrounds as the body rises
+        unround = 1.0 - smoothstep(s_up)
+        desired[LUMBAR_FLEX] = rise_limb_from[c, 0][0] * unround
+        desired[THORAX_FLEX] = rise_limb_from[c, 0][1] * unround
         for i in range(2):
             k0 = SHOULDER_L + 4 * i
             desired[k0 + 0] = 1.5 * (1.0 - s_up)  # arms forward as a counterweight, at the sides at the end
