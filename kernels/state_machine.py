@@ -259,7 +259,13 @@ def _support_torques(
         elif b == ABDOMEN or b == CHEST:
             share = weight[0] + weight[1]
         if share > 0.0:
-            moment = moment - wp.cross(com - pivot, share * force)
+            # the legs carry the body at its CoM; the arms carry the chest (the spine passes the rest on), so
+            # their virtual force acts at the chest, not at a CoM near the pelvis (a 0.5 m lever the elbows
+            # could not hold)
+            x = com
+            if limb == 0 or limb == 1 or b == ABDOMEN or b == CHEST:
+                x = wp.transform_point(body_q[base + CHEST], body_com[base + CHEST])
+            moment = moment - wp.cross(x - pivot, share * force)
         # world axes of the joint's Euler sequence R = R_a0(q0) R_a1(q1) R_a2(q2)
         qd0 = c * QD_COUNT + 6 + BODY_DOF_START[b]
         q0 = c * COORD_COUNT + 7 + BODY_DOF_START[b]
@@ -539,6 +545,7 @@ def _update_characters(
     h = rise_heading[c]
     use_ik = int(0)
     legs_joint = int(0)
+    push_arms = int(0)  # planted arms straighten under the shoulders (a push-up) instead of tracking the model
 
     if new_phase == ROLLING:
         if phase != ROLLING:
@@ -557,7 +564,7 @@ def _update_characters(
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 shoulder = P + wp.quat_rotate(qP, wp.vec3(0.0, sgn * shoulder_y, shoulder_dz))
-                goal = _horizontal(shoulder) + lat * (sgn * 0.08) - h * 0.05
+                goal = _horizontal(shoulder) + lat * (sgn * 0.12) - h * 0.1  # beside the chest, push-up width
                 tip = tip_l
                 if i == 1:
                     tip = tip_r
@@ -589,6 +596,51 @@ def _update_characters(
             desired[THORAX_TWIST] = -0.4 * s
             desired[NECK_TWIST] = -0.6 * s
             desired[LUMBAR_FLEX] = 0.3
+        elif rise_stage[c] == 2:
+            # Pike (phase 0, end): from hands and knees, toes tucked, the knees extend and lift off; the hips
+            # rise up and back until the body stands on its hands and feet with the heels lowering. One blend
+            # coordinate u advances while the body is not moving fast.
+            u = rise_stall[c]
+            if wp.length(com_vel) < 0.5:
+                u = wp.min(1.0, u + 0.5 * speed * dt)
+            rise_stall[c] = u
+            w = smoothstep(u)
+            for i in range(2):
+                k0 = HIP_L + 7 * i
+                desired[k0 + 0] = 1.45 + (1.75 - 1.45) * w
+                desired[k0 + 1] = 0.1
+                desired[k0 + 3] = 1.75 + (0.5 - 1.75) * w
+                desired[k0 + 4] = 0.4 * w
+            desired[LUMBAR_FLEX] = 0.2 * w
+            desired[NECK_FLEX] = -0.3
+            # the arms keep the hands where they are planted (IK from the chest as it is)
+            X_chest = body_q_in[base + CHEST]
+            q_chest = wp.transform_get_rotation(X_chest)
+            for i in range(2):
+                sgn = 1.0 - 2.0 * float(i)
+                target = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand)
+                shoulder = target + wp.vec3(0.0, 0.0, 0.92 * (upper_arm + reach))  # straight arms
+                elbow_dir = -wp.quat_rotate(q_chest, wp.vec3(0.0, 0.0, 1.0))
+                elbow_dir = elbow_dir + 0.3 * sgn * wp.quat_rotate(q_chest, wp.vec3(0.0, 1.0, 0.0))
+                pole = _swivel(elbow_dir, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
+                flex, abduct, rot, elbow, _fd = limb_ik(shoulder, target, upper_arm, reach, q_chest, pole, sgn, 1.0)
+                k0 = SHOULDER_L + 4 * i
+                desired[k0 + 0] = flex
+                desired[k0 + 1] = abduct
+                desired[k0 + 2] = rot
+                desired[k0 + 3] = elbow
+            if u >= 1.0:
+                new_phase = CRAWLING
+                rise_best[c] = 1.0e6
+                rise_stall[c] = 0.0
+                rise_stage[c] = 0
+                rise_pelvis_cmd[c] = P
+                rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+                for i in range(2):
+                    rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
+                    rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+            elif phase_time > ROLL_TIMEOUT + 4.0 or P[2] < ankle_h + 0.04:
+                new_phase = SETTLING
         else:
             use_ik = 1
             done = int(1)
@@ -602,6 +654,7 @@ def _update_characters(
             # start pose: knees drawn under the hips (hands-and-knees), trunk level, toes tucked; the hips
             # rise as the thighs swing under the body
             legs_joint = 1
+            push_arms = 1
             z_table = 0.9 * thigh + 0.03
             goal = wp.vec3(P[0], P[1], z_table)
             rise_pelvis_cmd[c] = _step_toward(rise_pelvis_cmd[c], goal, 0.5 * speed * dt)
@@ -609,17 +662,11 @@ def _update_characters(
             if wp.length(lead) > 0.08:
                 rise_pelvis_cmd[c] = P + lead * (0.08 / wp.length(lead))
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
-            if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
-                new_phase = CRAWLING
-                rise_best[c] = 1.0e6
+            chest_up = wp.transform_get_translation(body_q_in[base + CHEST])[2] > 0.75 * (upper_arm + reach)
+            if done == 1 and P[2] > 0.8 * z_table and chest_up and phase_time > 0.6:
+                rise_stage[c] = 2  # on hands and knees: lift the knees into a pike
                 rise_stall[c] = 0.0
-                rise_stage[c] = 0
-                for i in range(2):
-                    # feet anchors on the ground behind the knees, hip-width apart
-                    ankle = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
-                    rise_limb_target[c, 2 + i] = wp.vec3(ankle[0], ankle[1], 1.2 * ankle_h)
-                    rise_limb_mode[c, 2 + i] = LIMB_PLANTED
-        if phase_time > ROLL_TIMEOUT and new_phase == ROLLING:
+        if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
             new_phase = SETTLING
 
     elif new_phase == CRAWLING:
@@ -832,11 +879,17 @@ def _update_characters(
                 chest_des = dq * wp.transform_get_rotation(X_chest)
                 shoulder_now = wp.transform_point(X_chest, wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
                 shoulder = cmd + wp.quat_rotate(dq, shoulder_now - P)
+                if push_arms == 1 and mode == LIMB_PLANTED:
+                    chest_des = wp.transform_get_rotation(X_chest)
+                    shoulder = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand + 0.92 * (upper_arm + reach))
                 target = rise_limb_target[c, i]
                 if mode == LIMB_SWING:
                     target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
                 target = target + wp.vec3(0.0, 0.0, r_hand)
-                pole = _swivel(-fwd, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
+                # elbows toward the feet and a little out (push-up elbows); toward the back they would wing up
+                elbow_dir = -wp.quat_rotate(chest_des, wp.vec3(0.0, 0.0, 1.0))
+                elbow_dir = elbow_dir + 0.3 * sgn * wp.quat_rotate(chest_des, wp.vec3(0.0, 1.0, 0.0))
+                pole = _swivel(elbow_dir, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
                 flex, abduct, rot, elbow, _forearm_dir = limb_ik(
                     shoulder, target, upper_arm, reach, chest_des, pole, sgn, 1.0
                 )
@@ -882,7 +935,7 @@ def _update_characters(
     foot_r = wp.transform_get_translation(body_q_in[base + FOOT_R])
     feet_share = float(1.0)
     gc_scale = float(1.0)
-    if new_phase == CRAWLING or (new_phase == ROLLING and rise_stage[c] == 1):
+    if new_phase == CRAWLING or (new_phase == ROLLING and rise_stage[c] >= 1):
         bearing = 1
         n_planted = float(0.0)
         hands = wp.vec3(0.0)
@@ -897,8 +950,8 @@ def _update_characters(
                 + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
             )
             rear = 0.5 * (foot_l + foot_r)
-            if new_phase == ROLLING:
-                rear = knees
+            if new_phase == ROLLING and (rise_stage[c] == 1 or rise_stall[c] < 0.3):
+                rear = knees  # on hands and knees (the feet take over once the toes carry the body)
                 knee_support = wp.vec2(1.0, 1.0)
             # the share of the weight on the hands grows as the CoM gets closer to them
             hand_share = _pair_split(com, rear, hands)
