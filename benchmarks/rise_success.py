@@ -7,7 +7,9 @@ down by one of: a push from a random direction, a trip (the foot pulled back und
 blast, a drop from a random orientation, or lying prone, supine or on its side. The rise controller is on.
 A trial succeeds when the character *stood up* (pelvis ≥ 0.9 × standing height, torso within 15°, CoM over
 the feet, held 2 s — measured on the device). ``--start crouch`` instead spawns every character crouched in
-the rise's phase 2 (feet flat, hands free) and measures that phase alone.
+the rise's phase 2 (feet flat, hands free) and measures that phase alone; ``--start phase1`` spawns it
+crouched or folded forward with the hands reaching to the ground (phase 1, then phase 2). In those two modes
+success is: standing at the end, pelvis ≥ 0.9 × standing height, never fallen.
 
 Prints flat ``name.metric value`` lines and writes a JSON file with the summary and one record per trial.
 """
@@ -40,7 +42,7 @@ def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0)
         morph = cr.Morphology(height=height, mass=mass)
         pos = (spacing * (i % cols), spacing * (i // cols))
         heading = rng.uniform(-math.pi, math.pi)
-        kind = "crouch" if start == "crouch" else KINDS[i % len(KINDS)]
+        kind = start if start in ("crouch", "phase1") else KINDS[i % len(KINDS)]
         rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
         if kind == "crouch":
             hip = rng.uniform(1.75, 2.0)
@@ -49,6 +51,17 @@ def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0)
             pose.update(hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee)
             builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="lifting")
             rec.update(hip_flex=round(hip, 3), knee=round(knee, 3))
+        elif kind == "phase1":
+            # hands reaching to the ground ahead of the feet, crouched or folded forward: phase 1 then phase 2
+            hip = rng.uniform(1.6, 2.05)
+            knee = hip - rng.uniform(0.2, 0.6)
+            pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "lumbar_flex": 0.35, "thorax_flex": 0.3}
+            sh = rng.uniform(1.2, 1.6)
+            pose.update(
+                hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee, shoulder_flex_l=sh, shoulder_flex_r=sh
+            )
+            builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="crawling")
+            rec.update(hip_flex=round(hip, 3), knee=round(knee, 3), shoulder_flex=round(sh, 3))
         elif kind in ("prone", "supine", "side"):
             builder.add_character(morph, position=pos, heading=heading, drop_height=0.05, lying=kind, seed=seed + i)
         elif kind == "drop":
@@ -79,7 +92,12 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seconds", type=float, default=25.0, help="simulated time per trial [s]")
-    ap.add_argument("--start", choices=("fallen", "crouch"), default="fallen")
+    ap.add_argument(
+        "--start",
+        choices=("fallen", "crouch", "phase1"),
+        default="fallen",
+        help="fallen: the whole rise; crouch: phase 2 alone; phase1: from hands-down crouches and folds",
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.trials < 1:
@@ -96,7 +114,7 @@ def main():
     t0 = time.perf_counter()
     for f in range(frames):
         sim.step_frame()
-        if args.start == "crouch":
+        if args.start != "fallen":
             ph = sim.phases()
             hit = (ph == int(cr.RisePhase.STANDING)) & (first_standing < 0)
             first_standing[hit] = sim.time
@@ -114,7 +132,7 @@ def main():
         rec.update(row)
         rec["final_phase"] = cr.RisePhase(int(phases[i])).name
         rec["final_pelvis_ratio"] = round(float(pelvis[i] / stand_h[i]), 4)
-        if args.start == "crouch":
+        if args.start != "fallen":
             ok = rec["final_phase"] == "STANDING" and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
             tts = float(first_standing[i]) if ok else None
         else:
