@@ -139,8 +139,10 @@ def main():
             fell = m["time_fallen"][i] >= 0.0
             rec["fell"] = bool(fell)
             ok = bool(fell and m["time_stood"][i] >= 0.0)
-            # time to stand: from coming to rest (the paper waits for rest) to the start of the 2 s stood hold
-            tts = float(m["time_stood"][i] - m["time_rested"][i]) if ok else None
+            # time to stand: from coming to rest (the paper waits for rest) to the start of the 2 s stood hold;
+            # a character that caught itself without ever resting counts from its fall
+            t_from = m["time_rested"][i] if m["time_rested"][i] >= 0.0 else m["time_fallen"][i]
+            tts = float(m["time_stood"][i] - t_from) if ok else None
         rec["success"] = bool(ok)
         rec["time_to_stand_s"] = None if tts is None else round(tts, 4)
         if tts is not None:
