@@ -602,16 +602,29 @@ def _update_characters(
             # coordinate u advances while the body is not moving fast.
             u = rise_stall[c]
             if wp.length(com_vel) < 0.5:
-                u = wp.min(1.0, u + 0.5 * speed * dt)
+                u = wp.min(1.0, u + 1.0 * speed * dt)
             rise_stall[c] = u
-            w = smoothstep(u)
+            u_sit = smoothstep(u / 0.6)  # hands-and-knees -> sitting back on the tucked toes
+            u_heel = smoothstep((u - 0.6) / 0.4)  # -> knees up, heels down: a crouch with the feet flat
+            # once on the feet, lean over them: the CoM's offset behind the soles bends the trunk forward
+            h_now = heading_of(qP)
+            sole = _sole_centre(body_q_in, base, h_now, body_shape_offset[c, FOOT_L][0])
+            ex_t = wp.dot(com - sole, h_now)
+            lean_t = u_heel * wp.clamp(-3.0 * ex_t - 0.5 * wp.dot(com_vel, h_now), -0.2, 0.5)
             for i in range(2):
                 k0 = HIP_L + 7 * i
-                desired[k0 + 0] = 1.45 + (1.75 - 1.45) * w
-                desired[k0 + 1] = 0.1
-                desired[k0 + 3] = 1.75 + (0.5 - 1.75) * w
-                desired[k0 + 4] = 0.4 * w
-            desired[LUMBAR_FLEX] = 0.2 * w
+                desired[k0 + 0] = 1.45 + (2.1 - 1.45) * u_sit + (2.0 - 2.1) * u_heel + lean_t
+                desired[k0 + 1] = 0.15
+                desired[k0 + 3] = 1.75 + (2.45 - 1.75) * u_sit + (1.8 - 2.45) * u_heel
+                desired[k0 + 4] = 0.43 * u_heel
+            desired[LUMBAR_FLEX] = 0.35 + 0.5 * lean_t
+            desired[THORAX_FLEX] = 0.3 + 0.5 * lean_t
+            if u_heel > 0.5 and support < -0.03 and wp.length(com_vel) < 0.4:
+                # balanced over the feet alone: phase 2 (the hands are released)
+                new_phase = LIFTING
+                rise_heading[c] = h_now
+                for i in range(2):
+                    rise_limb_mode[c, i] = LIMB_FREE
             desired[NECK_FLEX] = -0.3
             # the arms keep the hands where they are planted (IK from the chest as it is)
             X_chest = body_q_in[base + CHEST]
@@ -619,7 +632,7 @@ def _update_characters(
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 target = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand)
-                shoulder = target + wp.vec3(0.0, 0.0, 0.92 * (upper_arm + reach))  # straight arms
+                shoulder = wp.transform_point(X_chest, wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
                 elbow_dir = -wp.quat_rotate(q_chest, wp.vec3(0.0, 0.0, 1.0))
                 elbow_dir = elbow_dir + 0.3 * sgn * wp.quat_rotate(q_chest, wp.vec3(0.0, 1.0, 0.0))
                 pole = _swivel(elbow_dir, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
@@ -629,7 +642,9 @@ def _update_characters(
                 desired[k0 + 1] = abduct
                 desired[k0 + 2] = rot
                 desired[k0 + 3] = elbow
-            if u >= 1.0:
+            if new_phase == LIFTING:
+                rise_stage[c] = 0
+            elif u >= 1.0:
                 new_phase = CRAWLING
                 rise_best[c] = 1.0e6
                 rise_stall[c] = 0.0
@@ -639,7 +654,7 @@ def _update_characters(
                 for i in range(2):
                     rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
                     rise_limb_mode[c, 2 + i] = LIMB_PLANTED
-            elif phase_time > ROLL_TIMEOUT + 4.0 or P[2] < ankle_h + 0.04:
+            elif phase_time > ROLL_TIMEOUT + 6.0 or P[2] < ankle_h + 0.04:
                 new_phase = SETTLING
         else:
             use_ik = 1
@@ -662,8 +677,7 @@ def _update_characters(
             if wp.length(lead) > 0.08:
                 rise_pelvis_cmd[c] = P + lead * (0.08 / wp.length(lead))
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
-            chest_up = wp.transform_get_translation(body_q_in[base + CHEST])[2] > 0.75 * (upper_arm + reach)
-            if done == 1 and P[2] > 0.8 * z_table and chest_up and phase_time > 0.6:
+            if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
                 rise_stage[c] = 2  # on hands and knees: lift the knees into a pike
                 rise_stall[c] = 0.0
         if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
