@@ -26,8 +26,21 @@ CROUCH = {
     "shoulder_flex_l": 1.5,
     "shoulder_flex_r": 1.5,
 }
+FOLD = {
+    "hip_flex_l": 1.6,
+    "hip_flex_r": 1.6,
+    "knee_l": 1.0,
+    "knee_r": 1.0,
+    "ankle_flex_l": 0.43,
+    "ankle_flex_r": 0.43,
+    "lumbar_flex": 0.35,
+    "thorax_flex": 0.3,
+    "shoulder_flex_l": 1.3,
+    "shoulder_flex_r": 1.3,
+}
 SECONDS = 8.0
 PUSHED = len(SIZES)
+FOLDED = PUSHED + 1
 
 
 def _morph(scale: float) -> cr.Morphology:
@@ -43,6 +56,8 @@ def rise():
     builder.add_character(position=(3.0 * PUSHED, 0.0), pose=CROUCH, start_phase="lifting")
     # mid-rise (phase 2 takes ~2 s from this crouch): a shove from behind
     builder.add_push(time=0.8, force=(700.0, 0.0, 0.0), duration=0.25, character=PUSHED, body="chest")
+    # folded forward, hands reaching down: phase 1 hands over to phase 2 once the CoM is over the feet
+    builder.add_character(_morph(1.15), position=(3.0 * FOLDED, 0.0), pose=FOLD, start_phase="crawling")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
     phases, pelvis = [], []
@@ -78,6 +93,17 @@ def test_pushed_mid_rise_falls_settles_and_tries_again(rise):
     assert sim.metrics()["attempts"][PUSHED] >= 1
 
 
+def test_folded_character_rises_through_phase_1_and_2(rise):
+    model, sim, phases, pelvis = rise
+    seq = phases[:, FOLDED]
+    assert seq[0] in (cr.RisePhase.CRAWLING, cr.RisePhase.LIFTING)
+    assert cr.RisePhase.LIFTING in seq
+    last = slice(len(phases) - 2 * int(model.physics_config.fps), None)
+    assert (seq[last] == cr.RisePhase.STANDING).all()
+    assert (pelvis[last, FOLDED] >= 0.9 * model.character_stand_pelvis_height.numpy()[FOLDED]).all()
+    assert sim.metrics()["attempts"][FOLDED] == 0
+
+
 def test_rise_controller_writes_no_body_forces(rise):
     """While characters rise, update_characters leaves body_f untouched (joint torques only)."""
     model, _, _, _ = rise
@@ -90,7 +116,7 @@ def test_rise_controller_writes_no_body_forces(rise):
     events_only = s_in.physics.body_f.numpy().copy()
     assert np.abs(events_only).sum() > 0.0
     update_characters(model, s_in, s_out, control)
-    assert (s_out.phase.numpy() == cr.RisePhase.LIFTING).all()
+    assert (s_out.phase.numpy()[:FOLDED] == cr.RisePhase.LIFTING).all()
     np.testing.assert_array_equal(s_in.physics.body_f.numpy(), events_only)
     np.testing.assert_array_equal(s_out.physics.body_f.numpy(), 0.0)
     torque = control.physics.joint_f.numpy().reshape(model.character_count, -1)
