@@ -10,6 +10,7 @@ import warp as wp
 import crowdrise as cr
 from crowdrise.kernels.common import hull_distance, mat82
 from crowdrise.kernels.rise import bezier, limb_ik, project_shell, trunk_rotation
+from crowdrise.kernels.state_machine import _support_torques
 from crowdrise.measure import quat_matrix
 
 
@@ -184,3 +185,99 @@ def test_experimental_rise_runs_on_the_device():
     m = sim.metrics()
     assert (m["attempts"] >= 1).all()
     assert (m["rise_time"] > 0.5).all()
+
+
+@wp.kernel
+def _support_kernel(
+    body_q: wp.array[wp.transform],
+    body_com: wp.array[wp.vec3],
+    body_mass: wp.array2d[float],
+    joint_X_p: wp.array[wp.transform],
+    joint_axis: wp.array[wp.vec3],
+    joint_q: wp.array[float],
+    com: wp.vec3,
+    force: wp.vec3,
+    weight: wp.vec4,
+    out: wp.array[float],
+):
+    tau = _support_torques(
+        0, body_q, body_com, body_mass, joint_X_p, joint_axis, joint_q, com, force, weight, wp.vec2(0.0, 0.0)
+    )
+    for k in range(31):
+        out[k] = tau[k]
+
+
+def test_gravity_compensation_is_the_gradient_of_potential_energy():
+    """Jacobian-transpose gravity compensation of limbs the body carries equals ∂V/∂q of their potential
+    energy V = Σ m g z (finite differences through newton's FK), for every DoF of the arms, neck and spine in
+    a bent pose: axes, signs and subtree sums are right. With the feet as the support, a vertical virtual
+    force F at a point x gives each leg joint τ = −a·((x − p) × F) (virtual work with the foot fixed)."""
+    from crowdrise.humanoid import DOF_NAMES
+
+    builder = cr.CrowdBuilder()
+    pose = {"shoulder_flex_l": 1.1, "shoulder_abduct_r": 0.6, "elbow_l": 0.9, "elbow_r": 1.2, "neck_flex": 0.4}
+    pose.update(lumbar_flex=0.3, thorax_bend=0.2, shoulder_rot_l=0.3)
+    builder.add_character(pose=pose)
+    model = builder.finalize(device="cpu")
+    phys = model.physics
+    q0 = phys.joint_q.numpy().copy()
+    state = phys.state()
+    mass = model.body_mass.numpy()[0]
+    com_local = phys.body_com.numpy()
+
+    def potential(q):
+        newton.eval_fk(phys, wp.array(q, dtype=float), phys.joint_qd, state)
+        X = state.body_q.numpy()
+        c = np.array([X[b, :3] + quat_matrix(X[b, 3:]) @ com_local[b] for b in range(14)])
+        return float((mass * 9.81 * c[:, 2]).sum())
+
+    newton.eval_fk(phys, wp.array(q0, dtype=float), phys.joint_qd, state)
+    out = wp.zeros(31, dtype=float)
+    x = wp.vec3(0.05, 0.02, 0.9)
+    F = wp.vec3(0.0, 0.0, 700.0)
+    wp.launch(
+        _support_kernel,
+        dim=1,
+        inputs=[
+            state.body_q,
+            phys.body_com,
+            model.body_mass,
+            phys.joint_X_p,
+            phys.joint_axis,
+            phys.joint_q,
+            x,
+            F,
+            wp.vec4(0.0, 0.0, 0.5, 0.5),
+        ],
+        outputs=[out],
+        device="cpu",
+    )
+    tau = out.numpy()
+    eps = 1e-3
+    carried = [k for k, n in enumerate(DOF_NAMES) if n.split("_")[0] in ("shoulder", "elbow", "neck")]
+    carried += [k for k, n in enumerate(DOF_NAMES) if n.startswith(("lumbar", "thorax"))]
+    for k in carried:
+        qp, qm = q0.copy(), q0.copy()
+        qp[7 + k] += eps
+        qm[7 + k] -= eps
+        grad = (potential(qp) - potential(qm)) / (2 * eps)
+        assert tau[k] == pytest.approx(grad, abs=0.02 * max(1.0, abs(grad))), DOF_NAMES[k]
+    # the support chains: virtual work of F at x when joint k turns with the foot fixed (pelvis side moves)
+    newton.eval_fk(phys, wp.array(q0, dtype=float), phys.joint_qd, state)
+    X = state.body_q.numpy().copy()  # (a CPU array's numpy() is a view: the next FK would overwrite it)
+    for k, name in enumerate(DOF_NAMES):
+        if not name.startswith(("hip", "knee", "ankle")):
+            continue
+        # turn joint k by eps with the pelvis fixed (FK), then hold the foot instead: the trunk side, and x
+        # with it, moves by the inverse of the foot's motion; τ is F's virtual work per radian (half of F
+        # per foot)
+        foot = 10 if name.endswith("_l") else 13
+        qp = q0.copy()
+        qp[7 + k] += eps
+        newton.eval_fk(phys, wp.array(qp, dtype=float), phys.joint_qd, state)
+        Xp = state.body_q.numpy()
+        Rf0, Rf1 = quat_matrix(X[foot, 3:]), quat_matrix(Xp[foot, 3:])
+        x_np = np.array([x[0], x[1], x[2]])
+        x_new = Rf0 @ Rf1.T @ (x_np - Xp[foot, :3]) + X[foot, :3]
+        work = 0.5 * np.dot(np.array([F[0], F[1], F[2]]), x_new - x_np) / eps
+        assert tau[k] == pytest.approx(work, abs=0.02 * max(1.0, abs(work))), name
