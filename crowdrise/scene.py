@@ -76,6 +76,12 @@ class CharactersConfig:
     a random fallen configuration. 0–1."""
     drop_height: float = 0.3
     """Clearance of the lowest point of a dropped character above the ground at spawn [m]. 0.02–10."""
+    rise: bool = False
+    """Turn the rise controller on. Partly working: characters whose CoM is over their feet stand up; characters
+    lying flat do not yet get their feet under themselves (see the README)."""
+    crouched_fraction: float = 0.0
+    """Share of the characters spawned crouched or folded forward with their hands reaching to the ground, in
+    the rise's phase 1 (needs ``rise = true``). 0–1; with ``fallen_fraction`` at most 1 in total."""
 
 
 @dataclass(frozen=True)
@@ -381,8 +387,18 @@ def _characters(t: _Table) -> CharactersConfig:
         min_distance=t.number("min_distance", d.min_distance, 0.3, 100.0),
         fallen_fraction=t.number("fallen_fraction", d.fallen_fraction, 0.0, 1.0),
         drop_height=t.number("drop_height", d.drop_height, 0.02, 10.0),
+        rise=t.boolean("rise", d.rise),
+        crouched_fraction=t.number("crouched_fraction", d.crouched_fraction, 0.0, 1.0),
         **morph,
     )
+    if cfg.crouched_fraction > 0.0 and not cfg.rise:
+        t.fail("crouched_fraction", cfg.crouched_fraction, "0 unless rise = true (crouched spawns start rising)")
+    if cfg.crouched_fraction + cfg.fallen_fraction > 1.0 + 1e-9:
+        t.fail(
+            "crouched_fraction",
+            cfg.crouched_fraction,
+            f"at most 1 - fallen_fraction = {1.0 - cfg.fallen_fraction:g} (each character is one or the other)",
+        )
     if cfg.layout == "disc" and cfg.radius is not None and cfg.count * cfg.min_distance**2 > 1.5 * cfg.radius**2:
         t.fail(
             "radius",
@@ -575,14 +591,26 @@ def build_scene(
             raise SceneError(f"solver = {solver!r}: allowed: {', '.join(SOLVERS)}")
         physics = dataclasses.replace(physics, solver=solver)
     rng = np.random.default_rng(seed)
-    builder = CrowdBuilder(physics, scene.drive, scene.detection, scene.style, seed=int(rng.integers(2**31)))
+    builder = CrowdBuilder(
+        physics, scene.drive, scene.detection, scene.style, seed=int(rng.integers(2**31)), rise=ch.rise
+    )
 
     draws = {k: rng.uniform(*getattr(ch, k), size=count) for k in _MORPH_KEYS}
     morphs = [Morphology(**{_MORPH_KEYS[k]: float(v[i]) for k, v in draws.items()}) for i in range(count)]
     n_drop = round(ch.fallen_fraction * count)
     dropped = set(rng.choice(count, size=n_drop, replace=False).tolist()) if n_drop else set()
+    n_crouch = min(count - n_drop, round(ch.crouched_fraction * count))
+    crouched = set()
+    if n_crouch:  # drawn only when asked for, so scenes without it keep their random streams
+        rest = np.array(sorted(set(range(count)) - dropped))
+        crouched = set(rng.choice(rest, size=n_crouch, replace=False).tolist())
     placements = _positions(ch, count, rng, radius_fits=characters is None)
     for i, (x, y, heading) in enumerate(placements):
+        if i in crouched:
+            builder.add_character(
+                morphs[i], position=(x, y), heading=heading, pose=crouch_pose(rng), start_phase="crawling"
+            )
+            continue
         builder.add_character(
             morphs[i], position=(x, y), heading=heading, drop_height=ch.drop_height if i in dropped else None
         )
@@ -594,6 +622,18 @@ def build_scene(
         else:  # push, and trip = a short strong horizontal push on a shin / foot
             builder.add_push(time=ev.time, force=ev.force, duration=ev.duration, character=ev.character, body=ev.body)
     return builder.finalize(device)
+
+
+def crouch_pose(rng: np.random.Generator) -> dict[str, float]:
+    """A random crouch or forward fold with the hands reaching to the ground [rad] (the rise's phase 1 start
+    that ``benchmarks/rise_success.py --start phase1`` measures)."""
+    hip = float(rng.uniform(1.6, 2.05))
+    knee = hip - float(rng.uniform(0.2, 0.6))
+    shoulder = float(rng.uniform(1.2, 1.6))
+    pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "lumbar_flex": 0.35, "thorax_flex": 0.3}
+    pose.update(hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee)
+    pose.update(shoulder_flex_l=shoulder, shoulder_flex_r=shoulder)
+    return pose
 
 
 def events_for(scene: Scene, count: int) -> list[EventConfig]:

@@ -101,6 +101,9 @@ def test_bad_values_name_the_key(tmp_path, extra, key):
         ("mass = 400", "characters.mass"),
         ('layout = "spiral"', "characters.layout"),
         ("fallen_fraction = 1.5", "characters.fallen_fraction"),
+        ("crouched_fraction = 0.5", "characters.crouched_fraction"),  # needs rise = true
+        ("rise = true\ncrouched_fraction = 0.7\nfallen_fraction = 0.5", "characters.crouched_fraction"),
+        ('rise = "yes"', "characters.rise"),
     ],
 )
 def test_bad_characters(tmp_path, chars, key):
@@ -147,3 +150,13 @@ def test_style_table_reaches_the_model(tmp_path):
     path.write_text('name = "styled"\nduration = 1.0\n[style]\nrise_speed = 9.0\n')
     with pytest.raises(SceneError, match=r"style\.rise_speed"):
         load_scene(path)
+
+
+def test_rise_scene_spawns_crouched_characters_in_phase_1():
+    """``crouched_fraction`` spawns that share of the crowd crouched, hands down, in the rise's phase 1."""
+    import crowdrise as cr
+
+    scene = load_scene("rise")
+    model = build_scene(scene, device="cpu", characters=4)
+    assert model.rise_enabled
+    assert (model.state().phase.numpy() == cr.RisePhase.CRAWLING).all()
