@@ -348,6 +348,55 @@ def _swivel(pole: wp.vec3, axis: wp.vec3, angle: float):
     return wp.quat_rotate(wp.quat_from_axis_angle(axis / n, angle), pole)
 
 
+@wp.func
+def _shoulder_point(body_q: wp.array[wp.transform], joint_X_p: wp.array[wp.transform], base: int, i: int):
+    """World position of shoulder ``i`` (0 left, 1 right) [m]: the upper arm's joint anchor on the chest."""
+    return wp.transform_point(body_q[base + CHEST], wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
+
+
+@wp.func
+def _arm_ik(
+    shoulder: wp.vec3,
+    target: wp.vec3,
+    chest: wp.quat,
+    sgn: float,
+    swivel: float,
+    upper_arm: float,
+    reach: float,
+    k0: int,
+    desired: vec31,
+):
+    """Writes the shoulder and elbow angles that put the palm at ``target`` into ``desired`` (from DoF ``k0``).
+
+    Elbows point toward the feet and a little out (push-up elbows; toward the back they would wing up); the
+    style's swivel angle turns them about the shoulder-to-palm axis.
+    """
+    elbow_dir = -wp.quat_rotate(chest, wp.vec3(0.0, 0.0, 1.0)) + 0.3 * sgn * wp.quat_rotate(
+        chest, wp.vec3(0.0, 1.0, 0.0)
+    )
+    pole = _swivel(elbow_dir, target - shoulder, -sgn * swivel)
+    flex, abduct, rot, elbow, _forearm_dir = limb_ik(shoulder, target, upper_arm, reach, chest, pole, sgn, 1.0)
+    desired[k0 + 0] = flex
+    desired[k0 + 1] = abduct
+    desired[k0 + 2] = rot
+    desired[k0 + 3] = elbow
+    return desired
+
+
+@wp.func
+def _plant_feet(
+    body_q: wp.array[wp.transform],
+    base: int,
+    c: int,
+    limb_target: wp.array2d[wp.vec3],
+    limb_mode: wp.array2d[wp.int32],
+):
+    """Plants both feet where they are: the ankles become the legs' support anchors."""
+    for i in range(2):
+        limb_target[c, 2 + i] = wp.transform_get_translation(body_q[base + FOOT_L + 3 * i])
+        limb_mode[c, 2 + i] = LIMB_PLANTED
+
+
 @wp.kernel
 def _update_characters(
     # Model:
@@ -483,6 +532,7 @@ def _update_characters(
     belly = wp.quat_rotate(qP, wp.vec3(1.0, 0.0, 0.0))
     side_axis = wp.quat_rotate(qP, wp.vec3(0.0, 1.0, 0.0))
     long_axis = wp.quat_rotate(qP, wp.vec3(0.0, 0.0, 1.0))
+    pelvis_pitch = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))  # long axis from vertical [rad]
     stand_h = character_stand_pelvis_height[c]
 
     # ------------------------------------------------------------------ generic transitions
@@ -559,7 +609,7 @@ def _update_characters(
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
             rise_heading[c] = h
             rise_pelvis_cmd[c] = P
-            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            rise_pitch_cmd[c] = pelvis_pitch
             lat = wp.cross(wp.vec3(0.0, 0.0, 1.0), h)
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
@@ -572,9 +622,7 @@ def _update_characters(
                 rise_limb_target[c, i] = goal
                 rise_limb_t[c, i] = 0.0
                 rise_limb_mode[c, i] = LIMB_SWING
-            for i in range(2):
-                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
-                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
         if rise_stage[c] == 0:
             # Supine or on the side: roll over the front, led by the upper side's arm and leg.
             s = 1.0
@@ -597,9 +645,9 @@ def _update_characters(
             desired[NECK_TWIST] = -0.6 * s
             desired[LUMBAR_FLEX] = 0.3
         elif rise_stage[c] == 2:
-            # Pike (phase 0, end): from hands and knees, toes tucked, the knees extend and lift off; the hips
-            # rise up and back until the body stands on its hands and feet with the heels lowering. One blend
-            # coordinate u advances while the body is not moving fast.
+            # Tuck (phase 0, end; experimental): from hands and knees the body sits back over its tucked toes,
+            # then lifts the knees and lowers the heels into a crouch with the hands still planted ahead. One
+            # blend coordinate u advances while the body is not moving fast.
             u = rise_stall[c]
             if wp.length(com_vel) < 0.5:
                 u = wp.min(1.0, u + 1.0 * speed * dt)
@@ -627,21 +675,22 @@ def _update_characters(
                     rise_limb_mode[c, i] = LIMB_FREE
             desired[NECK_FLEX] = -0.3
             # the arms keep the hands where they are planted (IK from the chest as it is)
-            X_chest = body_q_in[base + CHEST]
-            q_chest = wp.transform_get_rotation(X_chest)
+            q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 target = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand)
-                shoulder = wp.transform_point(X_chest, wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
-                elbow_dir = -wp.quat_rotate(q_chest, wp.vec3(0.0, 0.0, 1.0))
-                elbow_dir = elbow_dir + 0.3 * sgn * wp.quat_rotate(q_chest, wp.vec3(0.0, 1.0, 0.0))
-                pole = _swivel(elbow_dir, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
-                flex, abduct, rot, elbow, _fd = limb_ik(shoulder, target, upper_arm, reach, q_chest, pole, sgn, 1.0)
-                k0 = SHOULDER_L + 4 * i
-                desired[k0 + 0] = flex
-                desired[k0 + 1] = abduct
-                desired[k0 + 2] = rot
-                desired[k0 + 3] = elbow
+                shoulder = _shoulder_point(body_q_in, joint_X_p, base, i)
+                desired = _arm_ik(
+                    shoulder,
+                    target,
+                    q_chest,
+                    sgn,
+                    style[c, S_ELBOW_SWIVEL],
+                    upper_arm,
+                    reach,
+                    SHOULDER_L + 4 * i,
+                    desired,
+                )
             if new_phase == LIFTING:
                 rise_stage[c] = 0
             elif u >= 1.0:
@@ -650,10 +699,8 @@ def _update_characters(
                 rise_stall[c] = 0.0
                 rise_stage[c] = 0
                 rise_pelvis_cmd[c] = P
-                rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
-                for i in range(2):
-                    rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
-                    rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+                rise_pitch_cmd[c] = pelvis_pitch
+                _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
             elif phase_time > ROLL_TIMEOUT + 6.0 or P[2] < ankle_h + 0.04:
                 new_phase = SETTLING
         else:
@@ -678,7 +725,7 @@ def _update_characters(
                 rise_pelvis_cmd[c] = P + lead * (0.08 / wp.length(lead))
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
             if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
-                rise_stage[c] = 2  # on hands and knees: lift the knees into a pike
+                rise_stage[c] = 2  # on hands and knees: tuck the feet under
                 rise_stall[c] = 0.0
         if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
             new_phase = SETTLING
@@ -690,15 +737,14 @@ def _update_characters(
             h = heading_of(qP)
             rise_heading[c] = h
             rise_pelvis_cmd[c] = P
-            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            rise_pitch_cmd[c] = pelvis_pitch
             rise_best[c] = 1.0e6
             rise_stall[c] = 0.0
             rise_limb_target[c, 0] = _horizontal(tip_l)
             rise_limb_target[c, 1] = _horizontal(tip_r)
-            for i in range(2):
-                rise_limb_mode[c, i] = LIMB_PLANTED
-                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
-                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+            rise_limb_mode[c, 0] = LIMB_PLANTED
+            rise_limb_mode[c, 1] = LIMB_PLANTED
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
         feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
         # -- low-dimensional model (eq. 1, phase 1): limbs within [min, max] (primary), point mass over the
         #    feet support region (secondary). Fixed iterations; primary constraints projected last.
@@ -788,16 +834,15 @@ def _update_characters(
                 h = heading_of(qP)
                 rise_heading[c] = h
             rise_pelvis_cmd[c] = P
-            rise_pitch_cmd[c] = wp.acos(wp.clamp(long_axis[2], -1.0, 1.0))
+            rise_pitch_cmd[c] = pelvis_pitch
             rise_best[c] = rise_pitch_cmd[c]  # trunk pitch at the start of the lift [rad]
             rise_stall[c] = P[2]  # pelvis height at the start of the lift [m]
             # spine flexion at the start of the lift [rad] (the hands are free: their swing slot is unused)
             q_spine = c * COORD_COUNT + 7
             rise_limb_from[c, 0] = wp.vec3(joint_q_in[q_spine + LUMBAR_FLEX], joint_q_in[q_spine + THORAX_FLEX], 0.0)
-            for i in range(2):
-                rise_limb_mode[c, i] = LIMB_FREE
-                rise_limb_target[c, 2 + i] = wp.transform_get_translation(body_q_in[base + FOOT_L + 3 * i])
-                rise_limb_mode[c, 2 + i] = LIMB_PLANTED
+            rise_limb_mode[c, 0] = LIMB_FREE
+            rise_limb_mode[c, 1] = LIMB_FREE
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
         # Phase 2 (eq. 1): the point mass rises vertically toward full leg extension (secondary) while its
         # horizontal position is servoed so the CoM stays over the feet support region (primary). The legs
         # follow by IK from the commanded pelvis; the trunk straightens as the hips rise.
@@ -887,30 +932,21 @@ def _update_characters(
                 desired[k0 + 1] = 0.08
                 desired[k0 + 3] = 0.25
             else:
-                # the shoulder and chest where the commanded pelvis pose would carry them (the spine may be bent)
-                dq = qD * wp.quat_inverse(qP)
-                X_chest = body_q_in[base + CHEST]
-                chest_des = dq * wp.transform_get_rotation(X_chest)
-                shoulder_now = wp.transform_point(X_chest, wp.transform_get_translation(joint_X_p[base + 4 + 2 * i]))
-                shoulder = cmd + wp.quat_rotate(dq, shoulder_now - P)
-                if push_arms == 1 and mode == LIMB_PLANTED:
-                    chest_des = wp.transform_get_rotation(X_chest)
-                    shoulder = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand + 0.92 * (upper_arm + reach))
+                q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
+                chest_des = q_chest
+                shoulder = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand + 0.92 * (upper_arm + reach))
+                if push_arms == 0 or mode != LIMB_PLANTED:
+                    # the shoulder and chest where the commanded pelvis pose would carry them (the spine may bend)
+                    dq = qD * wp.quat_inverse(qP)
+                    chest_des = dq * q_chest
+                    shoulder = cmd + wp.quat_rotate(dq, _shoulder_point(body_q_in, joint_X_p, base, i) - P)
                 target = rise_limb_target[c, i]
                 if mode == LIMB_SWING:
                     target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
                 target = target + wp.vec3(0.0, 0.0, r_hand)
-                # elbows toward the feet and a little out (push-up elbows); toward the back they would wing up
-                elbow_dir = -wp.quat_rotate(chest_des, wp.vec3(0.0, 0.0, 1.0))
-                elbow_dir = elbow_dir + 0.3 * sgn * wp.quat_rotate(chest_des, wp.vec3(0.0, 1.0, 0.0))
-                pole = _swivel(elbow_dir, target - shoulder, -sgn * style[c, S_ELBOW_SWIVEL])
-                flex, abduct, rot, elbow, _forearm_dir = limb_ik(
-                    shoulder, target, upper_arm, reach, chest_des, pole, sgn, 1.0
+                desired = _arm_ik(
+                    shoulder, target, chest_des, sgn, style[c, S_ELBOW_SWIVEL], upper_arm, reach, k0, desired
                 )
-                desired[k0 + 0] = flex
-                desired[k0 + 1] = abduct
-                desired[k0 + 2] = rot
-                desired[k0 + 3] = elbow
         # head up to look where it is going while the trunk is pitched
         desired[NECK_FLEX] = -0.7 * wp.sin(pitch)
 
