@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 import crowdrise as cr
+from crowdrise.scene import crouch_pose
 
 KINDS = ("push", "trip", "blast", "drop", "prone", "supine", "side")
 NOMINAL = cr.Morphology()
@@ -53,15 +54,14 @@ def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0)
             rec.update(hip_flex=round(hip, 3), knee=round(knee, 3))
         elif kind == "phase1":
             # hands reaching to the ground ahead of the feet, crouched or folded forward: phase 1 then phase 2
-            hip = rng.uniform(1.6, 2.05)
-            knee = hip - rng.uniform(0.2, 0.6)
-            pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "lumbar_flex": 0.35, "thorax_flex": 0.3}
-            sh = rng.uniform(1.2, 1.6)
-            pose.update(
-                hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee, shoulder_flex_l=sh, shoulder_flex_r=sh
-            )
+            # (the same poses the scenes' crouched_fraction spawns)
+            pose = crouch_pose(rng)
             builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="crawling")
-            rec.update(hip_flex=round(hip, 3), knee=round(knee, 3), shoulder_flex=round(sh, 3))
+            rec.update(
+                hip_flex=round(pose["hip_flex_l"], 3),
+                knee=round(pose["knee_l"], 3),
+                shoulder_flex=round(pose["shoulder_flex_l"], 3),
+            )
         elif kind in ("prone", "supine", "side"):
             builder.add_character(morph, position=pos, heading=heading, drop_height=0.05, lying=kind, seed=seed + i)
         elif kind == "drop":
