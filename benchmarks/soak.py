@@ -1,0 +1,218 @@
+"""Soak: a large shared-world crowd repeatedly knocked over for many simulated minutes.
+
+    python benchmarks/soak.py --device cuda --characters 1000 --minutes 10 --out benchmarks/results/soak_cuda.json
+
+The crowd spawns crouched or folded forward with the rise controller on (it stands up through the rise's
+phases 1-2), then a blast at a random spot of the crowd every ``--blast-every`` seconds knocks part of it
+over. Counted on the device every frame: falls (a character entering FALLING), rise attempts and rises
+(entering STANDING from any other phase); read back once per simulated minute with the phase counts,
+non-finite states, quarantined characters, host and GPU memory. Per simulated minute it prints flat
+``name.metric value`` lines; the JSON holds the per-minute rows and the verdict: zero non-finite characters,
+no memory growth after the first minute (within ``--memory-slack-mb``), and the rise rate (rises per fall) per minute.
+
+Exit status 1 when a character went non-finite, memory grew, or nothing fell (the workload did not happen).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+import warp as wp
+from throughput import device_name, gpu_memory_mb, host_memory_mb  # same probes as the throughput benchmark
+
+import crowdrise as cr
+from crowdrise.model import RisePhase
+from crowdrise.scene import crouch_pose
+
+STANDING = wp.constant(int(RisePhase.STANDING))
+FALLING = wp.constant(int(RisePhase.FALLING))
+ROLLING = wp.constant(int(RisePhase.ROLLING))
+LIFTING = wp.constant(int(RisePhase.LIFTING))
+
+
+@wp.kernel
+def _count_transitions(
+    # State in:
+    phase_in: wp.array[wp.int32],
+    # Counters (in place):
+    last_phase: wp.array[wp.int32],
+    fall_count: wp.array[wp.int32],
+    rise_count: wp.array[wp.int32],
+    rising_count: wp.array[wp.int32],
+):
+    """Per character: falls (entering FALLING), rises (entering STANDING from any other phase) and rise attempts
+    (entering ROLLING/CRAWLING/LIFTING from outside them). One launch per frame, no host sync."""
+    c = wp.tid()
+    p = phase_in[c]
+    q = last_phase[c]
+    if q >= 0:
+        if p == FALLING and q != FALLING:
+            fall_count[c] = fall_count[c] + 1
+        if p == STANDING and q != STANDING:
+            rise_count[c] = rise_count[c] + 1
+        if p >= ROLLING and p <= LIFTING and not (q >= ROLLING and q <= LIFTING):
+            rising_count[c] = rising_count[c] + 1
+    last_phase[c] = p
+
+
+def build(count: int, minutes: float, blast_every: float, seed: int, device: str):
+    rng = np.random.default_rng(seed)
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=True), seed=seed, rise=True)
+    spacing = 1.6
+    side = math.ceil(math.sqrt(count))
+    half = 0.5 * (side - 1) * spacing
+    for i in range(count):
+        r, c = divmod(i, side)
+        morph = cr.Morphology(height=float(rng.uniform(1.45, 2.05)), mass=float(rng.uniform(50.0, 95.0)))
+        builder.add_character(
+            morph,
+            position=(c * spacing - half, r * spacing - half),
+            heading=float(rng.uniform(-math.pi, math.pi)),
+            pose=crouch_pose(rng),
+            start_phase="crawling",
+        )
+    t = blast_every
+    blasts = []
+    while t < 60.0 * minutes - 1.0:
+        centre = (float(rng.uniform(-half, half)), float(rng.uniform(-half, half)), 0.4)
+        builder.add_blast(center=centre, time=t, magnitude=35.0, radius=3.5, duration=0.15)
+        blasts.append({"time": t, "center": centre})
+        t += blast_every
+    return builder.finalize(device=device), blasts
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--characters", type=int, default=1000)
+    ap.add_argument("--minutes", type=float, default=10.0, help="simulated minutes")
+    ap.add_argument("--blast-every", type=float, default=15.0, help="seconds between blasts")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--memory-slack-mb", type=float, default=64.0)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+
+    wp.init()
+    t0 = time.perf_counter()
+    model, blasts = build(args.characters, args.minutes, args.blast_every, args.seed, args.device)
+    sim = cr.CrowdSimulator(model)
+    build_s = time.perf_counter() - t0
+    dev = model.device
+    name = device_name(dev)
+    print(f"soak.device {name}")
+    print(f"soak.characters {args.characters}")
+    print(f"soak.build_s {build_s:.2f}")
+
+    fps = model.physics_config.fps
+    total_frames = round(60.0 * args.minutes * fps)
+    minute_frames = min(round(60.0 * fps), total_frames)  # one row per simulated minute (or one for a short run)
+    n = model.character_count
+    last = wp.full(n, -1, dtype=wp.int32, device=dev)
+    fall_count = wp.zeros(n, dtype=wp.int32, device=dev)
+    rise_count = wp.zeros(n, dtype=wp.int32, device=dev)
+    rising_count = wp.zeros(n, dtype=wp.int32, device=dev)
+    rows = []
+    seen = np.zeros(3, dtype=np.int64)
+    wall0 = time.perf_counter()
+    minute_start_wall = wall0
+    for frame in range(1, total_frames + 1):
+        sim.step_frame()
+        wp.launch(
+            _count_transitions,
+            dim=n,
+            inputs=[sim.state.phase],
+            outputs=[last, fall_count, rise_count, rising_count],
+            device=dev,
+        )
+        if frame % minute_frames == 0:
+            ph = sim.phases()
+            now = np.array([int(a.numpy().sum()) for a in (fall_count, rise_count, rising_count)])
+            falls, rises, attempts = (now - seen).tolist()
+            seen = now
+            q = sim.body_transforms()
+            finite = np.isfinite(q).all(axis=(1, 2))
+            host_peak, host_now = host_memory_mb()
+            gpu_now, gpu_high = gpu_memory_mb(dev)
+            wall = time.perf_counter() - minute_start_wall
+            minute_start_wall = time.perf_counter()
+            counts = {p.name: int((ph == p).sum()) for p in RisePhase if p != RisePhase.NONE}
+            row = {
+                "minute": frame // minute_frames,
+                "falls": falls,
+                "rises": rises,
+                "rise_attempts": attempts,
+                "rise_rate": rises / falls if falls else None,
+                "non_finite": int((~finite).sum()),
+                "quarantined": counts["QUARANTINED"],
+                "standing": counts["STANDING"],
+                "down": counts["SETTLING"] + counts["RESTING"] + counts["FALLING"],
+                "rising": counts["ROLLING"] + counts["CRAWLING"] + counts["LIFTING"],
+                "phases": counts,
+                "host_rss_mb": host_now,
+                "host_peak_mb": host_peak,
+                "gpu_mem_mb": gpu_now,
+                "gpu_mem_high_mb": gpu_high,
+                "wall_s": wall,
+            }
+            rows.append(row)
+            m = row["minute"]
+            keys = ("falls", "rise_attempts", "rises", "standing", "down", "rising", "non_finite", "quarantined")
+            for key in (*keys, "host_rss_mb"):
+                print(f"soak.minute{m}.{key} {row[key]}")
+            if gpu_now is not None:
+                print(f"soak.minute{m}.gpu_mem_mb {gpu_now:.1f}")
+            print(f"soak.minute{m}.wall_s {wall:.1f}", flush=True)
+    wall_total = time.perf_counter() - wall0
+
+    rss = [r["host_rss_mb"] for r in rows]
+    gpu = [r["gpu_mem_mb"] for r in rows if r["gpu_mem_mb"] is not None]
+    host_growth = max(rss[1:] or rss) - rss[0] if rss else 0.0
+    gpu_growth = (max(gpu[1:] or gpu) - gpu[0]) if gpu else 0.0
+    total_falls = sum(r["falls"] for r in rows)
+    total_rises = sum(r["rises"] for r in rows)
+    non_finite = max((r["non_finite"] for r in rows), default=0)
+    verdict = {
+        "zero_non_finite": non_finite == 0,
+        "quarantined_at_end": rows[-1]["quarantined"] if rows else 0,
+        "host_memory_growth_mb": host_growth,
+        "gpu_memory_growth_mb": gpu_growth,
+        "no_memory_growth": host_growth <= args.memory_slack_mb and gpu_growth <= args.memory_slack_mb,
+        "falls": total_falls,
+        "rises": total_rises,
+        "rise_rate_per_minute": [r["rise_rate"] for r in rows],
+        "workload_ok": total_falls > 0,
+    }
+    for k, v in verdict.items():
+        if not isinstance(v, list):
+            print(f"soak.{k} {v}")
+    print(f"soak.wall_s {wall_total:.1f}")
+    print(f"soak.realtime_factor {60.0 * args.minutes / wall_total:.2f}")
+    result = {
+        "benchmark": "soak",
+        "device": name,
+        "date": time.strftime("%Y-%m-%d"),
+        "warp": wp.__version__,
+        "characters": args.characters,
+        "minutes": args.minutes,
+        "blast_every_s": args.blast_every,
+        "blasts": len(blasts),
+        "dt": model.dt,
+        "seed": args.seed,
+        "build_s": build_s,
+        "wall_s": wall_total,
+        "verdict": verdict,
+        "rows": rows,
+    }
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=1)
+    ok = verdict["zero_non_finite"] and verdict["no_memory_growth"] and verdict["workload_ok"]
+    raise SystemExit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()
