@@ -106,10 +106,16 @@ def hull_distance(pts: mat82, count: int, px: float, py: float):
 
 @wp.func
 def heading_of(q: wp.quat):
-    """Unit forward (+X) direction of a body projected on the ground plane."""
-    f = wp.quat_rotate(q, wp.vec3(1.0, 0.0, 0.0))
-    h = wp.vec3(f[0], f[1], 0.0)
+    """Unit forward direction of a body on the ground plane: perpendicular to its left (+Y) axis, so a trunk
+    pitched past horizontal (folded over, belly facing back) still faces forward; +X projected when +Y is
+    vertical (lying on the side)."""
+    y = wp.quat_rotate(q, wp.vec3(0.0, 1.0, 0.0))
+    h = wp.vec3(y[1], -y[0], 0.0)  # (+Y) x (+Z)
     n = wp.length(h)
+    if n < 0.3:
+        f = wp.quat_rotate(q, wp.vec3(1.0, 0.0, 0.0))
+        h = wp.vec3(f[0], f[1], 0.0)
+        n = wp.length(h)
     if n < 1.0e-5:
         return wp.vec3(1.0, 0.0, 0.0)
     return h / n
