@@ -122,6 +122,7 @@ ROLL_TIMEOUT = wp.constant(4.0)
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
+RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fall [m/s] (rising peaks at ~1.5)
 
 
 @wp.func
@@ -886,6 +887,10 @@ def _update_characters(
             new_phase = FALLING
         elif phase_time > LIFT_TIMEOUT:
             new_phase = SETTLING
+
+    if (new_phase == ROLLING or new_phase == CRAWLING) and phase == new_phase and wp.length(com_vel) > RISE_KNOCK_SPEED:
+        new_phase = FALLING  # knocked over mid-rise (a push, a blast, another body): settle and start again
+        use_ik = 0
 
     if use_ik == 1 and (new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING):
         # -- map the model onto the body (§5): pelvis pose from the model, two-link IK for every limb.

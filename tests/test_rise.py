@@ -1,5 +1,6 @@
 """The rise controller's phase 2 on the CPU device: crouched characters of three sizes stand up by joint torques
-alone and stay standing; one pushed mid-rise falls, settles and tries again; the controller writes no body force.
+alone and stay standing; characters pushed in phase 2, phase 1 and phase 0 fall, settle and try again; the controller
+writes no body force.
 
 The full rise from lying (phases 0 and 1) is experimental and measured by ``benchmarks/rise_success.py``, not
 asserted here.
@@ -41,6 +42,10 @@ FOLD = {
 SECONDS = 8.0
 PUSHED = len(SIZES)
 FOLDED = PUSHED + 1
+CRAWL_PUSHED = FOLDED + 1  # folded forward (phase 1), shoved off its hands and feet at CRAWL_PUSH_TIME
+ROLL_PUSHED = FOLDED + 2  # lying prone, shoved while it works its way up (phase 0) at ROLL_PUSH_TIME
+CRAWL_PUSH_TIME = 0.1
+ROLL_PUSH_TIME = 2.0
 
 
 def _morph(scale: float) -> cr.Morphology:
@@ -58,6 +63,11 @@ def rise():
     builder.add_push(time=0.8, force=(700.0, 0.0, 0.0), duration=0.25, character=PUSHED, body="chest")
     # folded forward, hands reaching down: phase 1 hands over to phase 2 once the CoM is over the feet
     builder.add_character(_morph(1.15), position=(3.0 * FOLDED, 0.0), pose=FOLD, start_phase="crawling")
+    # a push in every rise phase: each one is knocked over, settles and starts a new attempt
+    builder.add_character(position=(3.0 * CRAWL_PUSHED, 0.0), pose=FOLD, start_phase="crawling")
+    builder.add_push(time=CRAWL_PUSH_TIME, force=(0.0, 1500.0, 0.0), duration=0.2, character=CRAWL_PUSHED)
+    builder.add_character(position=(3.0 * ROLL_PUSHED, 0.0), drop_height=0.05, lying="prone", seed=10)
+    builder.add_push(time=ROLL_PUSH_TIME, force=(0.0, 2000.0, 0.0), duration=0.25, character=ROLL_PUSHED)
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
     phases, pelvis = [], []
@@ -91,6 +101,28 @@ def test_pushed_mid_rise_falls_settles_and_tries_again(rise):
     assert cr.RisePhase.SETTLING in seen[i_fall:]
     assert cr.RisePhase.ROLLING in seen[i_fall:], f"no new attempt: {[cr.RisePhase(p).name for p in seen]}"
     assert sim.metrics()["attempts"][PUSHED] >= 1
+
+
+@pytest.mark.parametrize(
+    ("character", "push_time", "phase"),
+    [(CRAWL_PUSHED, CRAWL_PUSH_TIME, cr.RisePhase.CRAWLING), (ROLL_PUSHED, ROLL_PUSH_TIME, cr.RisePhase.ROLLING)],
+    ids=["phase1", "phase0"],
+)
+def test_pushed_in_phase_0_and_1_falls_settles_and_tries_again(rise, character, push_time, phase):
+    """Phase 2 is covered above; a shove in phase 1 or phase 0 (CoM faster than the rise ever moves it) ends the
+    attempt as a fall, the body settles, and a new attempt starts (the attempt counter grows)."""
+    model, sim, phases, _ = rise
+    fps = model.physics_config.fps
+    seq = phases[:, character]
+    k = int(round(push_time * fps)) - 1  # the frame just before the push
+    assert seq[k] == phase, f"in {cr.RisePhase(seq[k]).name} when pushed, not {phase.name}"
+    after = [int(p) for i, p in enumerate(seq[k:]) if i == 0 or p != seq[k + i - 1]]
+    assert cr.RisePhase.FALLING in after, [cr.RisePhase(p).name for p in after]
+    i_fall = after.index(cr.RisePhase.FALLING)
+    assert cr.RisePhase.SETTLING in after[i_fall:]
+    assert cr.RisePhase.ROLLING in after[after.index(cr.RisePhase.SETTLING, i_fall) :], "no new attempt"
+    attempts_before = 1 if phase == cr.RisePhase.ROLLING else 0  # the prone one was already on its first
+    assert sim.metrics()["attempts"][character] >= attempts_before + 1
 
 
 def test_folded_character_rises_through_phase_1_and_2(rise):
