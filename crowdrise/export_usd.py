@@ -29,6 +29,7 @@ import uuid
 import numpy as np
 
 from .humanoid import BODY_NAMES, body_parent_index
+from .model import RisePhase
 
 __all__ = [
     "UsdWriter",
@@ -243,12 +244,14 @@ class UsdWriter:
         n = model.character_count
         self._char_paths = [Sdf.Path(f"/World/Characters/char_{c:05d}") for c in range(n)]
         self._phase_paths = []
+        self._vis_paths = []  # a quarantined character is hidden from its quarantine frame on (it is parked away)
         self._pose_paths: list[list] = []
         for c in range(n):
             root = self._define_skel(c) if layout == "skel" else self._define_rigid(c)
             prim = root.GetPrim()
             attr = prim.CreateAttribute("crowdrise:phase", Sdf.ValueTypeNames.Int, custom=True)
             self._phase_paths.append(attr.GetPath())
+            self._vis_paths.append(UsdGeom.Imageable(prim).CreateVisibilityAttr().GetPath())
             morph = model.morphologies[c] if model.morphologies else model.layouts[c].morphology
             for name in _MORPHOLOGY_FIELDS:
                 prim.CreateAttribute(f"crowdrise:morphology:{name}", Sdf.ValueTypeNames.Float, custom=True).Set(
@@ -385,7 +388,7 @@ class UsdWriter:
             body_q: World body poses [m, quat xyzw], shape (k, character_count, 14, 7).
             phase: :class:`~crowdrise.model.RisePhase` per frame and character, shape (k, character_count).
         """
-        from pxr import Sdf
+        from pxr import Sdf, UsdGeom
 
         if self._closed:
             raise RuntimeError("UsdWriter is already finished or aborted")
@@ -400,9 +403,11 @@ class UsdWriter:
         if self._first_frame is None:
             self._first_frame = int(frames[0])
         self._end_frame = int(frames[-1])
-        xy = body_q[..., 0:2].reshape(-1, 2)
-        self._lo = np.minimum(self._lo, xy.min(axis=0))
-        self._hi = np.maximum(self._hi, xy.max(axis=0))
+        live = phase != int(RisePhase.QUARANTINED)  # parked far away: not part of the scene's extent
+        if live.any():
+            xy = body_q[..., 0:2][live].reshape(-1, 2)
+            self._lo = np.minimum(self._lo, xy.min(axis=0))
+            self._hi = np.maximum(self._hi, xy.max(axis=0))
         # Joint-local transforms for the whole chunk at once (skel layout).
         local_t, local_r = joint_local_transforms(body_q) if self.layout == "skel" else (None, None)
         with Sdf.ChangeBlock():
@@ -423,6 +428,13 @@ class UsdWriter:
                 for c in changed:
                     self._layer.SetTimeSample(self._phase_paths[c], float(f), int(phase[k, c]))
                     self._last_phase_frame[c] = f
+                    quarantined = phase[k, c] == int(RisePhase.QUARANTINED)
+                    if quarantined and self._last_phase[c] >= 0:
+                        # visible up to the frame before (held values would otherwise hide it from the start)
+                        self._layer.SetTimeSample(self._vis_paths[c], float(f - 1), UsdGeom.Tokens.inherited)
+                    if quarantined or self._last_phase[c] == int(RisePhase.QUARANTINED):
+                        token = UsdGeom.Tokens.invisible if quarantined else UsdGeom.Tokens.inherited
+                        self._layer.SetTimeSample(self._vis_paths[c], float(f), token)
                 self._last_phase[changed] = phase[k, changed]
                 self._prev_phase[:] = phase[k]
 

@@ -11,6 +11,7 @@ from conftest import make_fake_model, make_synthetic_recording
 
 from crowdrise.export_usd import UsdWriter, joint_local_transforms, shape_mesh, validate_stage
 from crowdrise.humanoid import BODY_NAMES, Morphology, character_layout
+from crowdrise.model import RisePhase
 from crowdrise.recorder import FrameRecorder, PhaseHistory, rest_body_q
 
 pxr = pytest.importorskip("pxr")
@@ -249,3 +250,23 @@ def test_metrics_report_roundtrip(tmp_path, fake_model):
     assert len(rows) == 3 and rows[1]["time_to_rest"] == "" and float(rows[0]["time_to_stand"]) == pytest.approx(3.5)
     assert float(rows[2]["height"]) == pytest.approx(fake_model.morphologies[2].height)
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
+
+
+def test_quarantined_character_is_hidden_and_left_out_of_the_ground(tmp_path, fake_model, recording):
+    """A quarantined character is parked far away by the simulator: the USD hides it from its quarantine frame on
+    (visible before) and the ground plane does not stretch out to the parking spot."""
+    frames, q, phase = recording
+    q, phase = q.copy(), phase.copy()
+    q[12:, 2, :, 0] -= 1000.0  # parked at x ~ -1000 m, as freeze_quarantined does
+    phase[12:, 2] = int(RisePhase.QUARANTINED)
+    path = tmp_path / "quarantine.usda"
+    write(path, fake_model, (frames, q, phase), "skel")
+    stage = Usd.Stage.Open(str(path))
+    img = UsdGeom.Imageable(stage.GetPrimAtPath("/World/Characters/char_00002"))
+    assert img.ComputeVisibility(11) == UsdGeom.Tokens.inherited
+    assert img.ComputeVisibility(12) == UsdGeom.Tokens.invisible
+    assert img.ComputeVisibility(29) == UsdGeom.Tokens.invisible
+    assert UsdGeom.Imageable(stage.GetPrimAtPath("/World/Characters/char_00001")).ComputeVisibility(20) == "inherited"
+    ground = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Ground"))
+    xs = np.array(ground.GetPointsAttr().Get())[:, 0]
+    assert xs.min() > -100.0, f"ground reaches x = {xs.min():.0f} m"
