@@ -5,10 +5,11 @@
 The crowd spawns crouched or folded forward with the rise controller on (it stands up through the rise's
 phases 1-2), then a blast at a random spot of the crowd every ``--blast-every`` seconds knocks part of it
 over. Counted on the device every frame: falls (a character entering FALLING), rise attempts and rises
-(entering STANDING from any other phase); read back once per simulated minute with the phase counts,
-non-finite states, quarantined characters, host and GPU memory. Per simulated minute it prints flat
-``name.metric value`` lines; the JSON holds the per-minute rows and the verdict: zero non-finite characters,
-no memory growth after the first minute (within ``--memory-slack-mb``), and the rise rate (rises per fall) per minute.
+(entering STANDING from any other phase), and the phase each quarantined character was in when it was
+quarantined; read back once per simulated minute with the phase counts, non-finite states, quarantined
+characters, host and GPU memory. Per simulated minute it prints flat ``name.metric value`` lines; the JSON
+holds the per-minute rows and the verdict: zero non-finite characters, no memory growth after the first minute
+(within ``--memory-slack-mb``), and the rise rate (rises per fall) per minute.
 
 Exit status 1 when a character went non-finite, memory grew, or nothing fell (the workload did not happen).
 """
@@ -32,6 +33,7 @@ STANDING = wp.constant(int(RisePhase.STANDING))
 FALLING = wp.constant(int(RisePhase.FALLING))
 ROLLING = wp.constant(int(RisePhase.ROLLING))
 LIFTING = wp.constant(int(RisePhase.LIFTING))
+QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))
 
 
 @wp.kernel
@@ -43,9 +45,11 @@ def _count_transitions(
     fall_count: wp.array[wp.int32],
     rise_count: wp.array[wp.int32],
     rising_count: wp.array[wp.int32],
+    quarantined_from: wp.array[wp.int32],
 ):
-    """Per character: falls (entering FALLING), rises (entering STANDING from any other phase) and rise attempts
-    (entering ROLLING/CRAWLING/LIFTING from outside them). One launch per frame, no host sync."""
+    """Per character: falls (entering FALLING), rises (entering STANDING from any other phase), rise attempts
+    (entering ROLLING/CRAWLING/LIFTING from outside them) and the phase it was in when it was quarantined (-1:
+    never). One launch per frame, no host sync."""
     c = wp.tid()
     p = phase_in[c]
     q = last_phase[c]
@@ -56,6 +60,8 @@ def _count_transitions(
             rise_count[c] = rise_count[c] + 1
         if p >= ROLLING and p <= LIFTING and not (q >= ROLLING and q <= LIFTING):
             rising_count[c] = rising_count[c] + 1
+        if p == QUARANTINED and q != QUARANTINED:
+            quarantined_from[c] = q
     last_phase[c] = p
 
 
@@ -115,6 +121,7 @@ def main():
     fall_count = wp.zeros(n, dtype=wp.int32, device=dev)
     rise_count = wp.zeros(n, dtype=wp.int32, device=dev)
     rising_count = wp.zeros(n, dtype=wp.int32, device=dev)
+    quarantined_from = wp.full(n, -1, dtype=wp.int32, device=dev)
     rows = []
     seen = np.zeros(3, dtype=np.int64)
     wall0 = time.perf_counter()
@@ -125,7 +132,7 @@ def main():
             _count_transitions,
             dim=n,
             inputs=[sim.state.phase],
-            outputs=[last, fall_count, rise_count, rising_count],
+            outputs=[last, fall_count, rise_count, rising_count, quarantined_from],
             device=dev,
         )
         if frame % minute_frames == 0:
@@ -175,9 +182,12 @@ def main():
     total_falls = sum(r["falls"] for r in rows)
     total_rises = sum(r["rises"] for r in rows)
     non_finite = max((r["non_finite"] for r in rows), default=0)
+    q_from = quarantined_from.numpy()
+    quarantined_in = {RisePhase(int(p)).name: int((q_from == p).sum()) for p in np.unique(q_from[q_from >= 0])}
     verdict = {
         "zero_non_finite": non_finite == 0,
         "quarantined_at_end": rows[-1]["quarantined"] if rows else 0,
+        "quarantined_from_phase": quarantined_in,
         "host_memory_growth_mb": host_growth,
         "gpu_memory_growth_mb": gpu_growth,
         "no_memory_growth": host_growth <= args.memory_slack_mb and gpu_growth <= args.memory_slack_mb,
@@ -187,7 +197,10 @@ def main():
         "workload_ok": total_falls > 0,
     }
     for k, v in verdict.items():
-        if not isinstance(v, list):
+        if isinstance(v, dict):
+            for name, count in v.items():
+                print(f"soak.{k}.{name} {count}")
+        elif not isinstance(v, list):
             print(f"soak.{k} {v}")
     print(f"soak.wall_s {wall_total:.1f}")
     print(f"soak.realtime_factor {60.0 * args.minutes / wall_total:.2f}")
