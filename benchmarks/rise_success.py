@@ -30,6 +30,40 @@ from crowdrise.scene import crouch_pose
 
 KINDS = ("push", "trip", "blast", "drop", "prone", "supine", "side")
 NOMINAL = cr.Morphology()
+STEPS = ("none", "roll", "push_up", "tuck", "phase1", "phase2", "stood_up")
+"""How far a rise got (furthest step of any attempt): phase 0's roll to the front (ROLLING stage 0), its push-up
+onto hands and knees (stage 1), its tuck of the feet under the body (stage 2), phase 1 (CRAWLING), phase 2
+(LIFTING), standing after phase 2."""
+
+ROLLING = wp.constant(int(cr.RisePhase.ROLLING))
+CRAWLING = wp.constant(int(cr.RisePhase.CRAWLING))
+LIFTING = wp.constant(int(cr.RisePhase.LIFTING))
+STANDING = wp.constant(int(cr.RisePhase.STANDING))
+
+
+@wp.kernel
+def _track_furthest(
+    # State in:
+    phase_in: wp.array[wp.int32],
+    stage_in: wp.array[wp.int32],
+    # Tracker (in place):
+    last_phase: wp.array[wp.int32],
+    furthest: wp.array[wp.int32],
+):
+    """Per character, the furthest :data:`STEPS` index reached so far (one launch per frame, no host sync)."""
+    c = wp.tid()
+    p = phase_in[c]
+    step = int(0)
+    if p == ROLLING:
+        step = 1 + wp.min(stage_in[c], 2)
+    elif p == CRAWLING:
+        step = 4
+    elif p == LIFTING:
+        step = 5
+    elif p == STANDING and last_phase[c] == LIFTING:
+        step = 6
+    furthest[c] = wp.max(furthest[c], step)
+    last_phase[c] = p
 
 
 def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0):
@@ -110,10 +144,19 @@ def main():
     sim = cr.CrowdSimulator(model)
     n = model.character_count
     first_standing = np.full(n, -1.0)
+    last_phase = wp.full(n, -1, dtype=wp.int32, device=model.device)
+    furthest = wp.zeros(n, dtype=wp.int32, device=model.device)
     frames = int(round(args.seconds * model.physics_config.fps))
     t0 = time.perf_counter()
     for f in range(frames):
         sim.step_frame()
+        wp.launch(
+            _track_furthest,
+            dim=n,
+            inputs=[sim.state.phase, sim.state.rise.stage],
+            outputs=[last_phase, furthest],
+            device=model.device,
+        )
         if args.start != "fallen":
             ph = sim.phases()
             hit = (ph == int(cr.RisePhase.STANDING)) & (first_standing < 0)
@@ -126,11 +169,13 @@ def main():
     phases = sim.phases()
     pelvis = sim.body_transforms()[:, 0, 2]
     stand_h = model.character_stand_pelvis_height.numpy()
+    reached = furthest.numpy()
     times = []
     for i, rec in enumerate(records):
         row = {k: float(np.round(v[i], 4)) for k, v in m.items()}
         rec.update(row)
         rec["final_phase"] = cr.RisePhase(int(phases[i])).name
+        rec["furthest_step"] = STEPS[int(reached[i])]
         rec["final_pelvis_ratio"] = round(float(pelvis[i] / stand_h[i]), 4)
         if args.start != "fallen":
             ok = rec["final_phase"] == "STANDING" and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
@@ -172,6 +217,12 @@ def main():
         "success_by_kind": {
             k: float(np.mean([r["success"] for r in valid if r["kind"] == k]))
             for k in sorted({r["kind"] for r in valid})
+        },
+        # the funnel: fraction of valid trials whose rise got at least this far
+        "reached": {
+            step: float(np.mean([STEPS.index(r["furthest_step"]) >= k for r in valid])) if valid else 0.0
+            for k, step in enumerate(STEPS)
+            if k > 0
         },
         "build_s": build_s,
         "wall_s": wall,
