@@ -264,9 +264,17 @@ class RiseMemory:
         self.stage = wp.zeros(n, dtype=wp.int32, device=dev)
         """Sub-stage within the phase, shape (character_count,)."""
         self.best = wp.zeros(n, dtype=float, device=dev)
-        """Closest the model got to the feet support region this phase [m], shape (character_count,)."""
+        """Phase 1: closest the model got to the feet support region since the last hand swap [m], shape
+        (character_count,)."""
         self.stall = wp.zeros(n, dtype=float, device=dev)
-        """Time without progress toward the feet [s], shape (character_count,)."""
+        """Phase 1: time without progress toward the feet [s], shape (character_count,)."""
+        self.tuck = wp.zeros(n, dtype=float, device=dev)
+        """Phase 0's tuck: blend from hands and knees (0) to the feet under the body (1), shape (character_count,)."""
+        self.lift_start = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused), shape (character_count,)."""
+        self.lift_spine = wp.zeros(n, dtype=wp.vec2, device=dev)
+        """Phase 2's start: (lumbar, thorax) flexion [rad] that unrounds as the body rises, shape
+        (character_count,)."""
         self.stood_timer = wp.zeros(n, dtype=float, device=dev)
         """Time the "stood up" criteria have held [s], shape (character_count,)."""
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)

@@ -452,6 +452,9 @@ def _update_characters(
     rise_stall: wp.array[float],
     rise_stood_timer: wp.array[float],
     rise_roll_top: wp.array[wp.int32],
+    rise_tuck: wp.array[float],
+    rise_lift_start: wp.array[wp.vec3],
+    rise_lift_spine: wp.array[wp.vec2],
     # State out:
     time_out: wp.array[float],
     phase_out: wp.array[wp.int32],
@@ -649,10 +652,10 @@ def _update_characters(
             # Tuck (phase 0, end; experimental): from hands and knees the body sits back over its tucked toes,
             # then lifts the knees and lowers the heels into a crouch with the hands still planted ahead. One
             # blend coordinate u advances while the body is not moving fast.
-            u = rise_stall[c]
+            u = rise_tuck[c]
             if wp.length(com_vel) < 0.5:
                 u = wp.min(1.0, u + 1.0 * speed * dt)
-            rise_stall[c] = u
+            rise_tuck[c] = u
             u_sit = smoothstep(u / 0.6)  # hands-and-knees -> sitting back on the tucked toes
             u_heel = smoothstep((u - 0.6) / 0.4)  # -> knees up, heels down: a crouch with the feet flat
             # once on the feet, lean over them: the CoM's offset behind the soles bends the trunk forward
@@ -727,7 +730,7 @@ def _update_characters(
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
             if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
                 rise_stage[c] = 2  # on hands and knees: tuck the feet under
-                rise_stall[c] = 0.0
+                rise_tuck[c] = 0.0
         if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
             new_phase = SETTLING
 
@@ -836,11 +839,9 @@ def _update_characters(
                 rise_heading[c] = h
             rise_pelvis_cmd[c] = P
             rise_pitch_cmd[c] = pelvis_pitch
-            rise_best[c] = rise_pitch_cmd[c]  # trunk pitch at the start of the lift [rad]
-            rise_stall[c] = P[2]  # pelvis height at the start of the lift [m]
-            # spine flexion at the start of the lift [rad] (the hands are free: their swing slot is unused)
+            rise_lift_start[c] = wp.vec3(rise_pitch_cmd[c], P[2], 0.0)  # trunk pitch [rad], pelvis height [m]
             q_spine = c * COORD_COUNT + 7
-            rise_limb_from[c, 0] = wp.vec3(joint_q_in[q_spine + LUMBAR_FLEX], joint_q_in[q_spine + THORAX_FLEX], 0.0)
+            rise_lift_spine[c] = wp.vec2(joint_q_in[q_spine + LUMBAR_FLEX], joint_q_in[q_spine + THORAX_FLEX])
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
             _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
@@ -858,7 +859,7 @@ def _update_characters(
         if wp.length(shift) > 0.04:
             shift = shift * (0.04 / wp.length(shift))  # the legs can move the pelvis only so far; lean does the rest
         target_xy = _horizontal(P) + shift
-        z0 = rise_stall[c]
+        z0 = rise_lift_start[c][1]
         z_top = stand_h  # the legs end straight, as the standing pose has them (no snap when it takes over)
         z = cmd[2]
         if support < -0.01 and wp.length(err) < 0.09:
@@ -869,12 +870,12 @@ def _update_characters(
         rise_pelvis_cmd[c] = cmd
         s_up = wp.clamp((z - z0) / wp.max(z_top - z0, 0.05), 0.0, 1.0)
         # trunk: from its start lean to upright; leaning further forward brings a CoM that is behind forward
-        lean = rise_best[c] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * wp.dot(err, h), -0.2, 0.3)
+        lean = rise_lift_start[c][0] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * wp.dot(err, h), -0.2, 0.3)
         rise_pitch_cmd[c] = wp.clamp(lean, -0.1, 1.4)
         # a back rounded at the start (phase 1 reaches down to the hands) unrounds as the body rises
         unround = 1.0 - smoothstep(s_up)
-        desired[LUMBAR_FLEX] = rise_limb_from[c, 0][0] * unround
-        desired[THORAX_FLEX] = rise_limb_from[c, 0][1] * unround
+        desired[LUMBAR_FLEX] = rise_lift_spine[c][0] * unround
+        desired[THORAX_FLEX] = rise_lift_spine[c][1] * unround
         for i in range(2):
             k0 = SHOULDER_L + 4 * i
             desired[k0 + 0] = 1.5 * (1.0 - s_up)  # arms forward as a counterweight, at the sides at the end
@@ -1005,7 +1006,7 @@ def _update_characters(
                 + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
             )
             rear = 0.5 * (foot_l + foot_r)
-            if new_phase == ROLLING and (rise_stage[c] == 1 or rise_stall[c] < 0.3):
+            if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3):
                 rear = knees  # on hands and knees (the feet take over once the toes carry the body)
                 knee_support = wp.vec2(1.0, 1.0)
             # the share of the weight on the hands grows as the CoM gets closer to them
@@ -1169,6 +1170,9 @@ def update_characters(model, state_in, state_out, control):
             rise.stall,
             rise.stood_timer,
             rise.roll_top,
+            rise.tuck,
+            rise.lift_start,
+            rise.lift_spine,
         ],
         outputs=[
             state_out.time,
