@@ -891,7 +891,6 @@ def _update_characters(
 
     if (new_phase == ROLLING or new_phase == CRAWLING) and phase == new_phase and wp.length(com_vel) > RISE_KNOCK_SPEED:
         new_phase = FALLING  # knocked over mid-rise (a push, a blast, another body): settle and start again
-        use_ik = 0
 
     if use_ik == 1 and (new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING):
         # -- map the model onto the body (§5): pelvis pose from the model, two-link IK for every limb.
