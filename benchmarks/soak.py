@@ -26,6 +26,7 @@ import warp as wp
 from throughput import device_name, gpu_memory_mb, host_memory_mb  # same probes as the throughput benchmark
 
 import crowdrise as cr
+from crowdrise.humanoid import BODY_NAMES, DOF_NAMES
 from crowdrise.model import RisePhase
 from crowdrise.scene import crouch_pose
 
@@ -34,6 +35,52 @@ FALLING = wp.constant(int(RisePhase.FALLING))
 ROLLING = wp.constant(int(RisePhase.ROLLING))
 LIFTING = wp.constant(int(RisePhase.LIFTING))
 QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))
+
+
+@wp.kernel
+def _snapshot(
+    # Model:
+    bodies_per: int,
+    coords_per: int,
+    dofs_per: int,
+    dof_lower: wp.array2d[float],
+    dof_upper: wp.array2d[float],
+    # State in:
+    body_qd_in: wp.array[wp.spatial_vector],
+    joint_q_in: wp.array[float],
+    joint_qd_in: wp.array[float],
+    # Snapshot out (one row per character): [fastest body, DoF of the largest limit excess], [that body's
+    # speed, the excess, the largest DoF speed]
+    snap_int_out: wp.array2d[wp.int32],
+    snap_float_out: wp.array2d[float],
+):
+    """Per character, this frame: its fastest body and that body's linear speed [m/s], the largest joint-limit
+    excess [rad] and its DoF, and the largest DoF speed [rad/s]; kept to diagnose what preceded a quarantine."""
+    c = wp.tid()
+    best = float(-1.0)
+    best_b = int(-1)
+    for b in range(bodies_per):
+        v = body_qd_in[c * bodies_per + b]
+        sp = wp.length(wp.vec3(v[0], v[1], v[2]))
+        if sp > best:
+            best = sp
+            best_b = b
+    excess = float(-1.0e6)
+    excess_k = int(-1)
+    qd_max = float(0.0)
+    n_dof = dof_lower.shape[1]
+    for k in range(n_dof):
+        q = joint_q_in[c * coords_per + (coords_per - n_dof) + k]
+        e = wp.max(dof_lower[c, k] - q, q - dof_upper[c, k])
+        if e > excess:
+            excess = e
+            excess_k = k
+        qd_max = wp.max(qd_max, wp.abs(joint_qd_in[c * dofs_per + (dofs_per - n_dof) + k]))
+    snap_int_out[c, 0] = best_b
+    snap_int_out[c, 1] = excess_k
+    snap_float_out[c, 0] = best
+    snap_float_out[c, 1] = excess
+    snap_float_out[c, 2] = qd_max
 
 
 @wp.kernel
@@ -46,6 +93,11 @@ def _count_transitions(
     rise_count: wp.array[wp.int32],
     rising_count: wp.array[wp.int32],
     quarantined_from: wp.array[wp.int32],
+    # Snapshot of the previous frame (in) and what preceded each quarantine (out):
+    snap_int: wp.array2d[wp.int32],
+    snap_float: wp.array2d[float],
+    quarantine_int: wp.array2d[wp.int32],
+    quarantine_float: wp.array2d[float],
 ):
     """Per character: falls (entering FALLING), rises (entering STANDING from any other phase), rise attempts
     (entering ROLLING/CRAWLING/LIFTING from outside them) and the phase it was in when it was quarantined (-1:
@@ -62,6 +114,10 @@ def _count_transitions(
             rising_count[c] = rising_count[c] + 1
         if p == QUARANTINED and q != QUARANTINED:
             quarantined_from[c] = q
+            for j in range(snap_int.shape[1]):
+                quarantine_int[c, j] = snap_int[c, j]
+            for j in range(snap_float.shape[1]):
+                quarantine_float[c, j] = snap_float[c, j]
     last_phase[c] = p
 
 
@@ -98,6 +154,13 @@ def main():
     ap.add_argument("--minutes", type=float, default=10.0, help="simulated minutes")
     ap.add_argument("--blast-every", type=float, default=15.0, help="seconds between blasts")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--inject-fault",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="fault injection for tests: at this time character 0's pelvis is given a 100 m/s velocity",
+    )
     ap.add_argument("--memory-slack-mb", type=float, default=64.0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -122,17 +185,37 @@ def main():
     rise_count = wp.zeros(n, dtype=wp.int32, device=dev)
     rising_count = wp.zeros(n, dtype=wp.int32, device=dev)
     quarantined_from = wp.full(n, -1, dtype=wp.int32, device=dev)
+    snap_int = wp.full((n, 2), -1, dtype=wp.int32, device=dev)
+    snap_float = wp.zeros((n, 3), dtype=float, device=dev)
+    quarantine_int = wp.full((n, 2), -1, dtype=wp.int32, device=dev)
+    quarantine_float = wp.zeros((n, 3), dtype=float, device=dev)
+    phys = model.physics
+    per = (phys.body_count // n, phys.joint_coord_count // n, phys.joint_dof_count // n)
+    inject_frame = None if args.inject_fault is None else max(1, round(args.inject_fault * fps))
     rows = []
     seen = np.zeros(3, dtype=np.int64)
     wall0 = time.perf_counter()
     minute_start_wall = wall0
     for frame in range(1, total_frames + 1):
+        if inject_frame is not None and frame == inject_frame:
+            qd = sim.state.physics.body_qd.numpy()
+            qd[0, :3] = (100.0, 0.0, 0.0)  # a deliberate fault (not a controller action): must be quarantined
+            sim.state.physics.body_qd.assign(qd)
         sim.step_frame()
         wp.launch(
             _count_transitions,
             dim=n,
             inputs=[sim.state.phase],
-            outputs=[last, fall_count, rise_count, rising_count, quarantined_from],
+            outputs=[last, fall_count, rise_count, rising_count, quarantined_from, snap_int, snap_float,
+                     quarantine_int, quarantine_float],
+            device=dev,
+        )
+        wp.launch(
+            _snapshot,
+            dim=n,
+            inputs=[*per, model.dof_lower, model.dof_upper, sim.state.physics.body_qd, sim.state.physics.joint_q,
+                    sim.state.physics.joint_qd],
+            outputs=[snap_int, snap_float],
             device=dev,
         )
         if frame % minute_frames == 0:
@@ -184,10 +267,27 @@ def main():
     non_finite = max((r["non_finite"] for r in rows), default=0)
     q_from = quarantined_from.numpy()
     quarantined_in = {RisePhase(int(p)).name: int((q_from == p).sum()) for p in np.unique(q_from[q_from >= 0])}
+    # what preceded each quarantine (the frame before): fastest body and its speed, worst joint-limit excess
+    qi, qf = quarantine_int.numpy(), quarantine_float.numpy()
+    body_names = BODY_NAMES
+    dof_names = DOF_NAMES
+    preceding = [
+        {
+            "character": int(c),
+            "from_phase": RisePhase(int(q_from[c])).name,
+            "fastest_body": body_names[qi[c, 0]] if 0 <= qi[c, 0] < len(body_names) else None,
+            "fastest_body_speed_m_s": round(float(qf[c, 0]), 3),
+            "worst_limit_dof": dof_names[qi[c, 1]] if 0 <= qi[c, 1] < len(dof_names) else None,
+            "worst_limit_excess_rad": round(float(qf[c, 1]), 3),
+            "max_dof_speed_rad_s": round(float(qf[c, 2]), 2),
+        }
+        for c in np.nonzero(q_from >= 0)[0]
+    ]
     verdict = {
         "zero_non_finite": non_finite == 0,
         "quarantined_at_end": rows[-1]["quarantined"] if rows else 0,
         "quarantined_from_phase": quarantined_in,
+        "quarantine_preceded_by": preceding,
         "host_memory_growth_mb": host_growth,
         "gpu_memory_growth_mb": gpu_growth,
         "no_memory_growth": host_growth <= args.memory_slack_mb and gpu_growth <= args.memory_slack_mb,

@@ -64,12 +64,30 @@ def test_rise_success_interface(tmp_path):
 
 def test_soak_interface(tmp_path):
     data, stdout = _run(
-        ["benchmarks/soak.py", "--device", "cpu", "--characters", "4", "--minutes", "0.1", "--blast-every", "3"],
+        [
+            "benchmarks/soak.py",
+            "--device",
+            "cpu",
+            "--characters",
+            "4",
+            "--minutes",
+            "0.1",
+            "--blast-every",
+            "3",
+            "--inject-fault",
+            "1.0",
+        ],
         tmp_path / "soak.json",
     )
-    assert data["verdict"]["zero_non_finite"] and data["verdict"]["workload_ok"]
+    verdict = data["verdict"]
+    assert verdict["zero_non_finite"] and verdict["workload_ok"]
     assert len(data["rows"]) == 1 and data["rows"][0]["falls"] >= 1
     assert "soak.zero_non_finite True" in stdout
+    # the injected fault: character 0 is quarantined, and what preceded it is recorded
+    assert verdict["quarantined_at_end"] == 1
+    (record,) = verdict["quarantine_preceded_by"]
+    assert record["character"] == 0 and record["fastest_body"] is not None
+    assert record["worst_limit_dof"] is not None and record["max_dof_speed_rad_s"] >= 0.0
 
 
 @pytest.mark.parametrize("layout", ["shared"])
