@@ -126,6 +126,25 @@ RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fal
 
 
 @wp.func
+def _joint_error(target: float, theta: float, lower: float, upper: float):
+    """PD position error target − θ [rad] of a joint with range [lower, upper].
+
+    The solver reconstructs a 3-DoF joint's angles from the bodies' relative rotation, wrapped to [−π, π): a
+    shoulder pushed past 180° of flexion (its range ends at 170°) reads about −170°. The raw difference would
+    then drive the arm the long way round, through the body, at full torque, and fling the body. A reading
+    far outside the range is taken the short way round instead; readings in range are used as they are (the
+    shoulder's range is wider than π, so a legitimate error can exceed π).
+    """
+    e = target - theta
+    if theta < lower - 0.5 or theta > upper + 0.5:
+        if e > wp.pi:
+            e -= 2.0 * wp.pi
+        elif e < -wp.pi:
+            e += 2.0 * wp.pi
+    return e
+
+
+@wp.func
 def _apply_pd(
     c: int,
     desired: vec31,
@@ -162,7 +181,7 @@ def _apply_pd(
         prev = dof_target[c, k]
         d = wp.clamp(prev + wp.clamp(desired[k] - prev, -target_step, target_step), lo, hi)
         limit = dof_torque_limit[c, k]
-        spring = wp.clamp(feedforward[k] + tone * dof_kp[c, k] * (d - theta), -limit, limit)
+        spring = wp.clamp(feedforward[k] + tone * dof_kp[c, k] * _joint_error(d, theta, lo, hi), -limit, limit)
         joint_f[vi] = spring
         dof_target[c, k] = d
         dof_torque[c, k] = spring - dof_kd[c, k] * joint_qd[vi]

@@ -10,7 +10,7 @@ import warp as wp
 import crowdrise as cr
 from crowdrise.kernels.common import hull_distance, mat82
 from crowdrise.kernels.rise import bezier, limb_ik, project_shell, trunk_rotation
-from crowdrise.kernels.state_machine import _support_torques
+from crowdrise.kernels.state_machine import _joint_error, _support_torques
 from crowdrise.measure import quat_matrix
 
 
@@ -281,3 +281,39 @@ def test_gravity_compensation_is_the_gradient_of_potential_energy():
         x_new = Rf0 @ Rf1.T @ (x_np - Xp[foot, :3]) + X[foot, :3]
         work = 0.5 * np.dot(np.array([F[0], F[1], F[2]]), x_new - x_np) / eps
         assert tau[k] == pytest.approx(work, abs=0.02 * max(1.0, abs(work))), name
+
+
+@wp.kernel
+def _joint_error_kernel(
+    target: wp.array[float], theta: wp.array[float], lower: float, upper: float, out: wp.array[float]
+):
+    i = wp.tid()
+    out[i] = _joint_error(target[i], theta[i], lower, upper)
+
+
+def test_pd_error_survives_the_solvers_angle_wrap(one):
+    """newton reconstructs a 3-DoF joint's angles wrapped to [-pi, pi): a shoulder flexed to 190 deg (past its
+    170 deg limit) reads back as -170 deg. The PD error then takes the short way back (-0.42 rad toward a
+    166 deg target), not 5.9 rad the long way round through the body; in-range readings keep their raw error,
+    even beyond pi (the shoulder's range is 220 deg wide)."""
+    k = cr.humanoid.DOF_NAMES.index("shoulder_flex_l")
+    q = one.physics.joint_q.numpy()
+    q[7 + k] = np.radians(190.0)
+    state = one.physics.state()
+    newton.eval_fk(one.physics, wp.array(q, dtype=float), one.physics.joint_qd, state)
+    q_back = wp.zeros_like(one.physics.joint_q)
+    newton.eval_ik(one.physics, state, q_back, wp.zeros_like(one.physics.joint_qd))
+    read = float(q_back.numpy()[7 + k])
+    assert read == pytest.approx(np.radians(-170.0), abs=1e-3)
+
+    lo = float(one.dof_lower.numpy()[0, k])
+    hi = float(one.dof_upper.numpy()[0, k])
+    target = np.radians(166.0)
+    targets = wp.array([target, target, target], dtype=float)
+    thetas = wp.array([read, np.radians(-45.0), np.radians(150.0)], dtype=float)
+    out = wp.zeros(3, dtype=float)
+    wp.launch(_joint_error_kernel, dim=3, inputs=[targets, thetas, lo, hi, out])
+    e = out.numpy()
+    assert e[0] == pytest.approx(np.radians(166.0 - 190.0), abs=1e-4)  # short way back from the wrapped reading
+    assert e[1] == pytest.approx(np.radians(166.0 + 45.0), abs=1e-4)  # in range: the raw error, > pi
+    assert e[2] == pytest.approx(np.radians(16.0), abs=1e-4)
