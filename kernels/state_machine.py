@@ -603,9 +603,6 @@ def _update_characters(
     # ------------------------------------------------------------------ rise controller
     desired = vec31()
     tone = float(1.0)
-    rising = int(0)
-    if new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING:
-        rising = 1
     speed = style[c, S_SPEED] * (1.0 - 0.6 * style[c, S_TIRED])
     thigh = character_limb_length[c, L_THIGH]
     shin = character_limb_length[c, L_SHIN]
@@ -974,6 +971,8 @@ def _update_characters(
         # head up to look where it is going while the trunk is pitched
         desired[NECK_FLEX] = -0.7 * wp.sin(pitch)
 
+    # still rising after this tick's transitions (a tick that ends the rise, e.g. knocked over, is not rise time)
+    rising = int(new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING)
     if rising == 1:
         # style layer (§5.1): secondary sway and looking around on the trunk and head only, so the limbs'
         # primary balance constraints are untouched
