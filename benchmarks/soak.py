@@ -313,8 +313,8 @@ def main():
     }
     for k, v in verdict.items():
         if isinstance(v, dict):
-            for name, count in v.items():
-                print(f"soak.{k}.{name} {count}")
+            for key, count in v.items():
+                print(f"soak.{k}.{key} {count}")
         elif not isinstance(v, list):
             print(f"soak.{k} {v}")
     print(f"soak.wall_s {wall_total:.1f}")
