@@ -84,6 +84,12 @@ def _snapshot(
 
 
 @wp.kernel
+def _track_peak(count_in: wp.array[wp.int32], peak: wp.array[wp.int32]):
+    """Running maximum of a device counter (contacts, broad-phase pairs), no host sync."""
+    peak[0] = wp.max(peak[0], count_in[0])
+
+
+@wp.kernel
 def _count_transitions(
     # State in:
     phase_in: wp.array[wp.int32],
@@ -191,6 +197,10 @@ def main():
     quarantine_float = wp.zeros((n, 3), dtype=float, device=dev)
     phys = model.physics
     per = (phys.body_count // n, phys.joint_coord_count // n, phys.joint_dof_count // n)
+    # contact buffers: did a pile ever fill them? (dropped contacts let bodies interpenetrate and be ejected)
+    pipe = getattr(sim, "pipeline", None)
+    contact_peak = wp.zeros(1, dtype=wp.int32, device=dev)
+    pair_peak = wp.zeros(1, dtype=wp.int32, device=dev)
     inject_frame = None if args.inject_fault is None else max(1, round(args.inject_fault * fps))
     rows = []
     seen = np.zeros(3, dtype=np.int64)
@@ -219,6 +229,9 @@ def main():
             ],
             device=dev,
         )
+        if pipe is not None:
+            wp.launch(_track_peak, dim=1, inputs=[sim.contacts.rigid_contact_count, contact_peak], device=dev)
+            wp.launch(_track_peak, dim=1, inputs=[pipe.broad_phase_pair_count, pair_peak], device=dev)
         wp.launch(
             _snapshot,
             dim=n,
@@ -303,6 +316,14 @@ def main():
         "quarantined_at_end": rows[-1]["quarantined"] if rows else 0,
         "quarantined_from_phase": quarantined_in,
         "quarantine_preceded_by": preceding,
+        "contact_buffers": None
+        if pipe is None
+        else {
+            "rigid_contacts_peak": int(contact_peak.numpy()[0]),
+            "rigid_contact_max": int(sim.contacts.rigid_contact_max),
+            "candidate_pairs_peak": int(pair_peak.numpy()[0]),
+            "candidate_pairs_max": int(pipe.shape_pairs_max),
+        },
         "host_memory_growth_mb": host_growth,
         "gpu_memory_growth_mb": gpu_growth,
         "no_memory_growth": host_growth <= args.memory_slack_mb and gpu_growth <= args.memory_slack_mb,

@@ -88,6 +88,9 @@ def test_soak_interface(tmp_path):
     (record,) = verdict["quarantine_preceded_by"]
     assert record["character"] == 0 and record["fastest_body"] is not None
     assert record["worst_limit_dof"] is not None and record["max_dof_speed_rad_s"] >= 0.0
+    buffers = verdict["contact_buffers"]
+    assert 0 < buffers["rigid_contacts_peak"] <= buffers["rigid_contact_max"]
+    assert 0 < buffers["candidate_pairs_peak"] <= buffers["candidate_pairs_max"]
 
 
 @pytest.mark.parametrize("layout", ["shared"])
