@@ -297,15 +297,13 @@ def main():
     quarantined_in = {RisePhase(int(p)).name: int((q_from == p).sum()) for p in np.unique(q_from[q_from >= 0])}
     # what preceded each quarantine (the frame before): fastest body and its speed, worst joint-limit excess
     qi, qf = quarantine_int.numpy(), quarantine_float.numpy()
-    body_names = BODY_NAMES
-    dof_names = DOF_NAMES
     preceding = [
         {
             "character": int(c),
             "from_phase": RisePhase(int(q_from[c])).name,
-            "fastest_body": body_names[qi[c, 0]] if 0 <= qi[c, 0] < len(body_names) else None,
+            "fastest_body": BODY_NAMES[qi[c, 0]] if 0 <= qi[c, 0] < len(BODY_NAMES) else None,
             "fastest_body_speed_m_s": round(float(qf[c, 0]), 3),
-            "worst_limit_dof": dof_names[qi[c, 1]] if 0 <= qi[c, 1] < len(dof_names) else None,
+            "worst_limit_dof": DOF_NAMES[qi[c, 1]] if 0 <= qi[c, 1] < len(DOF_NAMES) else None,
             "worst_limit_excess_rad": round(float(qf[c, 1]), 3),
             "max_dof_speed_rad_s": round(float(qf[c, 2]), 2),
         }
