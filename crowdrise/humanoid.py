@@ -117,7 +117,13 @@ _D = math.radians
 
 # Joint DoFs of each non-root body: (dof name, axis in the character frame, lower [rad], upper [rad]).
 # Axes are chosen so that a positive angle is the anatomical flexion / abduction / internal rotation.
-# Ranges follow the AAOS normal range-of-motion tables (spine split over two joints).
+# Ranges follow the AAOS normal range-of-motion tables (spine split over two joints), except where the solver's
+# angle reconstruction cannot represent them: newton reads a 3-DoF joint's angles back as a first/second/third
+# axis decomposition with the first and third in [-180°, 180°) and the second (middle) in [-90°, 90°]. A shoulder
+# abducted past 90° reads as flexion -180°, abduction 180° - a, rotation -180°, which the solver's own joint
+# limits then "correct" at full stiffness (an arm flung round through the body). So the shoulder's abduction
+# stops at 75° and its flexion at 160°, each 15-20° short of the reading's discontinuity; an arm overhead is
+# reached by flexion (tests/test_rise_math.py checks every range round-trips through newton's FK/IK).
 _JOINTS = {
     "abdomen": [
         ("lumbar_flex", (0, 1, 0), _D(-25), _D(45)),
@@ -135,14 +141,14 @@ _JOINTS = {
         ("neck_twist", (0, 0, 1), _D(-70), _D(70)),
     ],
     "upper_arm_l": [
-        ("shoulder_flex_l", (0, -1, 0), _D(-50), _D(170)),
-        ("shoulder_abduct_l", (1, 0, 0), _D(-20), _D(160)),
+        ("shoulder_flex_l", (0, -1, 0), _D(-50), _D(160)),
+        ("shoulder_abduct_l", (1, 0, 0), _D(-20), _D(75)),
         ("shoulder_rot_l", (0, 0, 1), _D(-80), _D(80)),
     ],
     "forearm_l": [("elbow_l", (0, -1, 0), _D(0), _D(145))],
     "upper_arm_r": [
-        ("shoulder_flex_r", (0, -1, 0), _D(-50), _D(170)),
-        ("shoulder_abduct_r", (-1, 0, 0), _D(-20), _D(160)),
+        ("shoulder_flex_r", (0, -1, 0), _D(-50), _D(160)),
+        ("shoulder_abduct_r", (-1, 0, 0), _D(-20), _D(75)),
         ("shoulder_rot_r", (0, 0, -1), _D(-80), _D(80)),
     ],
     "forearm_r": [("elbow_r", (0, -1, 0), _D(0), _D(145))],

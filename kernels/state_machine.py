@@ -130,7 +130,7 @@ def _joint_error(target: float, theta: float, lower: float, upper: float):
     """PD position error target − θ [rad] of a joint with range [lower, upper].
 
     The solver reconstructs a 3-DoF joint's angles from the bodies' relative rotation, wrapped to [−π, π): a
-    shoulder pushed past 180° of flexion (its range ends at 170°) reads about −170°. The raw difference would
+    shoulder pushed past 180° of flexion (its range ends at 160°) reads about −170°. The raw difference would
     then drive the arm the long way round, through the body, at full torque, and fling the body. A reading
     far outside the range is taken the short way round instead; readings in range are used as they are (the
     shoulder's range is wider than π, so a legitimate error can exceed π).

@@ -293,9 +293,9 @@ def _joint_error_kernel(
 
 def test_pd_error_survives_the_solvers_angle_wrap(one):
     """newton reconstructs a 3-DoF joint's angles wrapped to [-pi, pi): a shoulder flexed to 190 deg (past its
-    170 deg limit) reads back as -170 deg. The PD error then takes the short way back (-0.42 rad toward a
-    166 deg target), not 5.9 rad the long way round through the body; in-range readings keep their raw error,
-    even beyond pi (the shoulder's range is 220 deg wide)."""
+    160 deg limit) reads back as -170 deg. The PD error then takes the short way back (-0.59 rad toward a
+    156 deg target), not 5.7 rad the long way round through the body; in-range readings keep their raw error,
+    even beyond pi (the shoulder's flexion range is 210 deg wide)."""
     k = cr.humanoid.DOF_NAMES.index("shoulder_flex_l")
     q = one.physics.joint_q.numpy()
     q[7 + k] = np.radians(190.0)
@@ -308,12 +308,40 @@ def test_pd_error_survives_the_solvers_angle_wrap(one):
 
     lo = float(one.dof_lower.numpy()[0, k])
     hi = float(one.dof_upper.numpy()[0, k])
-    target = np.radians(166.0)
+    target = np.radians(156.0)
     targets = wp.array([target, target, target], dtype=float)
     thetas = wp.array([read, np.radians(-45.0), np.radians(150.0)], dtype=float)
     out = wp.zeros(3, dtype=float)
     wp.launch(_joint_error_kernel, dim=3, inputs=[targets, thetas, lo, hi, out])
     e = out.numpy()
-    assert e[0] == pytest.approx(np.radians(166.0 - 190.0), abs=1e-4)  # short way back from the wrapped reading
-    assert e[1] == pytest.approx(np.radians(166.0 + 45.0), abs=1e-4)  # in range: the raw error, > pi
-    assert e[2] == pytest.approx(np.radians(16.0), abs=1e-4)
+    assert e[0] == pytest.approx(np.radians(156.0 - 190.0), abs=1e-4)  # short way back from the wrapped reading
+    assert e[1] == pytest.approx(np.radians(156.0 + 45.0), abs=1e-4)  # in range: the raw error, > pi
+    assert e[2] == pytest.approx(np.radians(6.0), abs=1e-4)
+
+
+def test_joint_ranges_round_trip_through_the_solvers_angle_reading(one):
+    """Every pose inside the joint ranges must read back unchanged from newton's FK/IK: the solver limits and
+    our PD servo both act on those readings. A 3-DoF joint is read as a decomposition whose middle angle lies in
+    [-90, 90] deg and whose outer angles wrap at +-180 deg; a range reaching past either (the shoulder's
+    abduction once went to 160 deg) reads back as a different angle triple, which the limits then fight at
+    full stiffness. Random poses over the whole ranges, plus every range's corners, joint by joint."""
+    lo = one.dof_lower.numpy()[0]
+    hi = one.dof_upper.numpy()[0]
+    rng = np.random.default_rng(3)
+    poses = [lo + (hi - lo) * rng.uniform(0.0, 1.0, lo.shape) for _ in range(64)]
+    poses += [np.where(rng.uniform(size=lo.shape) < 0.5, lo, hi) for _ in range(64)]
+    q0 = one.physics.joint_q.numpy()
+    qs = np.tile(q0, (len(poses), 1))
+    for i, p in enumerate(poses):
+        qs[i, 7 : 7 + len(p)] = p
+    state = one.physics.state()
+    worst = 0.0
+    for i in range(len(poses)):
+        newton.eval_fk(one.physics, wp.array(qs[i], dtype=float), one.physics.joint_qd, state)
+        q_back = wp.zeros_like(one.physics.joint_q)
+        newton.eval_ik(one.physics, state, q_back, wp.zeros_like(one.physics.joint_qd))
+        err = np.abs(q_back.numpy()[7 : 7 + len(lo)] - qs[i, 7 : 7 + len(lo)])
+        worst = max(worst, float(err.max()))
+        k = int(np.argmax(err))
+        assert err[k] < 1e-3, f"{cr.humanoid.DOF_NAMES[k]} pose {i} read back {err[k]:.3f} rad off"
+    assert worst < 1e-3
