@@ -83,6 +83,8 @@ class CrowdSimulator:
     def _simulate_frame(self):
         model = self.model
         dt = model.dt
+        # characters quarantined during the last frame leave the scene before this frame's contacts are found
+        freeze_quarantined(model, self.state_0, self.state_0, park=True)
         if self.pipeline is not None:
             self.pipeline.collide(self.state_0.physics, self.contacts)
         for _ in range(model.physics_config.substeps):

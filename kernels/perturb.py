@@ -86,6 +86,8 @@ KINEMATIC = wp.constant(2)
 
 @wp.kernel
 def _freeze_quarantined(
+    # Model:
+    park: int,
     # State in:
     phase_in: wp.array[wp.int32],
     # State out:
@@ -98,11 +100,19 @@ def _freeze_quarantined(
     c, b = wp.tid()
     if phase_in[c] != QUARANTINED:
         return
-    # Park the broken character far away in the air as a kinematic body (not below the ground: the ground
-    # plane is a half-space and would push back): non-finite values can no longer reach the broad phase or
-    # its neighbours, and the rest of the crowd steps on unaffected.
     i = c * BODY_COUNT + b
-    body_q_out[i] = wp.transform(wp.vec3(-1000.0 - 3.0 * float(c), 0.0, 10.0 + 0.3 * float(b)), wp.quat_identity())
+    q = body_q_out[i]
+    p = wp.transform_get_translation(q)
+    r = wp.transform_get_rotation(q)
+    finite = wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])
+    finite = finite and wp.isfinite(r[0]) and wp.isfinite(r[1]) and wp.isfinite(r[2]) and wp.isfinite(r[3])
+    if park == 1 or not finite:
+        # Park the broken character far away in the air (not below the ground: the ground plane is a half-space
+        # and would push back): non-finite values can no longer reach the broad phase or its neighbours. Only
+        # between frames, before the collision pass: the frame's contacts were found with the body where it
+        # was, and a contact whose body jumps 1 km mid-frame is a huge penetration that the solver resolves by
+        # flinging the (finite) neighbour it touches. A non-finite pose is parked at once (it cannot stay).
+        body_q_out[i] = wp.transform(wp.vec3(-1000.0 - 3.0 * float(c), 0.0, 10.0 + 0.3 * float(b)), wp.quat_identity())
     body_qd_out[i] = wp.spatial_vector()
     body_flags_out[i] = KINEMATIC
     # infinite mass: joint and contact corrections no longer move it
@@ -110,16 +120,18 @@ def _freeze_quarantined(
     body_inv_inertia_out[i] = wp.mat33(0.0)
 
 
-def freeze_quarantined(model, phase_state, state):
-    """Freezes the characters that ``phase_state`` marks quarantined out of ``state``'s physics (kinematic,
-    parked, zero velocity) — before the solver step, so a non-finite body never enters the contact solve.
+def freeze_quarantined(model, phase_state, state, park: bool = False):
+    """Freezes the characters that ``phase_state`` marks quarantined out of ``state``'s physics — before the
+    solver step, so a non-finite velocity never enters the contact solve.
 
-    Quarantine is permanent: it also zeroes those bodies' inverse mass in the model, the one deliberate
-    write to model arrays after finalize."""
+    Within a frame (``park=False``) a quarantined character is held where it is, kinematic with zero velocity
+    (a non-finite pose is parked at once). Between frames (``park=True``, before the collision pass) it is
+    parked far away, so the next contacts no longer include it. Quarantine is permanent: it also zeroes those
+    bodies' inverse mass in the model, the one deliberate write to model arrays after finalize."""
     wp.launch(
         _freeze_quarantined,
         dim=(model.character_count, BODY_COUNT),
-        inputs=[phase_state.phase],
+        inputs=[int(park), phase_state.phase],
         outputs=[
             state.physics.body_q,
             state.physics.body_qd,

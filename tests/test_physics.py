@@ -156,3 +156,32 @@ def test_unstable_character_is_quarantined_without_taking_the_crowd_down():
     assert np.abs(bq[0, 0, 2] - model.layouts[0].stand_pelvis_height) < 0.05  # still standing
     m = sim.metrics()
     assert 0.15 < m["time_quarantined"][1] < 0.25 and m["time_quarantined"][0] == -1.0
+
+
+def test_quarantine_does_not_fling_a_character_lying_on_the_broken_one():
+    """Contagion: a character lying on top of one that breaks must not be flung. The frame's contacts are found
+    once, before its substeps; a broken character is held in place (kinematic, zero velocity) for the rest of
+    the frame and parked only before the next collision pass. Parking it mid-frame would leave a contact whose
+    body jumped 1 km: a huge penetration the solver resolves by throwing the neighbour (hundreds of m/s)."""
+    builder = cr.CrowdBuilder(seed=2)
+    builder.add_character(position=(0.0, 0.0), heading=0.0, drop_height=0.05, lying="prone", seed=1)
+    builder.add_character(position=(0.0, 0.0), heading=1.2, drop_height=0.45, lying="prone", seed=2)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    for _ in range(30):
+        sim.step_frame()
+    bq = sim.body_transforms()
+    assert bq[1, 0, 2] > bq[0, 0, 2] + 0.1  # the second lies on the first
+    qd = sim.state.physics.body_qd.numpy()
+    qd[2] = np.nan  # inject the fault: the lower character's chest velocity
+    sim.state.physics.body_qd.assign(qd)
+    top_speed = 0.0
+    for _ in range(20):
+        sim.step_frame()
+        v = sim.state.physics.body_qd.numpy().reshape(2, -1, 6)[1]
+        top_speed = max(top_speed, float(np.abs(v).max()))
+    phases = sim.phases()
+    assert phases[0] == RisePhase.QUARANTINED
+    assert phases[1] != RisePhase.QUARANTINED
+    assert top_speed < 20.0  # it drops onto the ground once the broken body is parked, no more
+    assert np.isfinite(sim.body_transforms()[1]).all()
