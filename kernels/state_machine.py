@@ -118,7 +118,10 @@ L_SHOULDER_Z = wp.constant(8)
 vec31 = wp.types.vector(length=31, dtype=wp.float32)
 
 JUST_ROSE = wp.constant(9)  # rise_stage value between the end of phase 2 and the end of the support fade
-ROLL_TIMEOUT = wp.constant(4.0)
+ROLL_TIMEOUT = wp.constant(6.0)
+ROLL_PREP = wp.constant(1.0)  # roll from the back: time to plant the leading foot before bridging off it [s]
+ROLL_CROSS = wp.constant(0.5)  # sine of the pelvis roll at which the leading arm reaches across the body [1]
+ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [1]
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
@@ -620,6 +623,7 @@ def _update_characters(
     if new_phase == ROLLING:
         if phase != ROLLING:
             rise_stage[c] = 0
+            rise_tuck[c] = 0.0
             rise_roll_top[c] = 0
             if side_axis[2] < 0.0:
                 rise_roll_top[c] = 1
@@ -644,7 +648,7 @@ def _update_characters(
                 rise_limb_mode[c, i] = LIMB_SWING
             _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
         if rise_stage[c] == 0:
-            # Supine or on the side: roll over the front, led by the upper side's arm and leg.
+            # Supine or on the side: roll over the front (paper phase 0), led by the upper side's arm and leg.
             s = 1.0
             hip = HIP_L
             sh = SHOULDER_L
@@ -654,15 +658,41 @@ def _update_characters(
                 hip = HIP_R
                 sh = SHOULDER_R
                 sh_low = SHOULDER_L
-            desired[hip + 0] = 1.3
-            desired[hip + 1] = -0.4
-            desired[hip + 3] = 1.2
-            desired[sh + 0] = 1.5
-            desired[sh + 1] = -0.2
-            desired[sh_low + 0] = 2.4
-            desired[LUMBAR_TWIST] = -0.35 * s
-            desired[THORAX_TWIST] = -0.4 * s
-            desired[NECK_TWIST] = -0.6 * s
+            # The leading leg plants its foot and bridges, its hand pressed into the ground, while the spine
+            # twists toward the far side: the leading side lifts. Then the leading arm reaches across the body,
+            # and once on the side the leading leg swings across too, and the body falls onto its front.
+            rolled = side_axis[2] * s  # > 0 once the leading side is up [1]
+            if phase_time < ROLL_PREP:
+                desired[hip + 0] = 1.0
+                desired[hip + 3] = 1.9
+                desired[hip + 4] = 0.3
+            else:
+                if rolled > ROLL_CROSS:
+                    rise_tuck[c] = wp.max(rise_tuck[c], 1.0)
+                if rolled > ROLL_OVER:
+                    rise_tuck[c] = 2.0
+                if rise_tuck[c] < 1.5:
+                    desired[hip + 0] = -0.2
+                    desired[hip + 1] = -0.2
+                    desired[hip + 2] = 0.4
+                    desired[hip + 3] = 1.8
+                    desired[hip + 4] = 0.1
+                else:
+                    # nearly straight (a bent knee would land in front and prop the body on its side)
+                    desired[hip + 0] = 1.0
+                    desired[hip + 1] = -0.4
+                    desired[hip + 3] = 0.3
+                if rise_tuck[c] < 0.5:
+                    desired[sh + 0] = -0.7
+                    desired[sh + 1] = 0.2
+                else:
+                    desired[sh + 0] = 1.5
+                    desired[sh + 1] = -0.3
+            desired[sh_low + 0] = 2.4  # the lower arm overhead, out of the way of the roll
+            # the twist decides the direction of the roll (tried: reversed, the body rolls onto the leading side)
+            desired[LUMBAR_TWIST] = 0.35 * s
+            desired[THORAX_TWIST] = 0.4 * s
+            desired[NECK_TWIST] = 0.6 * s
             desired[LUMBAR_FLEX] = 0.3
         elif rise_stage[c] == 2:
             # Tuck (phase 0, end; experimental): from hands and knees the body sits back over its tucked toes,
@@ -905,7 +935,11 @@ def _update_characters(
         elif phase_time > LIFT_TIMEOUT:
             new_phase = SETTLING
 
-    if (new_phase == ROLLING or new_phase == CRAWLING) and phase == new_phase and wp.length(com_vel) > RISE_KNOCK_SPEED:
+    knock_speed = RISE_KNOCK_SPEED
+    if new_phase == ROLLING and rise_stage[c] <= 1:
+        # the roll drops the body onto its front on purpose, and the push-up starts while it lands
+        knock_speed = 2.0 * RISE_KNOCK_SPEED
+    if (new_phase == ROLLING or new_phase == CRAWLING) and phase == new_phase and wp.length(com_vel) > knock_speed:
         new_phase = FALLING  # knocked over mid-rise (a push, a blast, another body): settle and start again
 
     if use_ik == 1 and (new_phase == ROLLING or new_phase == CRAWLING or new_phase == LIFTING):
