@@ -1,6 +1,6 @@
 """The rise controller's phase 2 on the CPU device: crouched characters of three sizes stand up by joint torques
-alone and stay standing; characters pushed in phase 2, phase 1 and phase 0 fall, settle and try again; the controller
-writes no body force.
+alone and stay standing; characters pushed in phase 2, phase 1 and phase 0 fall, settle and try again; supine and
+side-lying characters roll onto their front (phase 0's roll); the controller writes no body force.
 
 The full rise from lying (phases 0 and 1) is experimental and measured by ``benchmarks/rise_success.py``, not
 asserted here.
@@ -44,6 +44,8 @@ PUSHED = len(SIZES)
 FOLDED = PUSHED + 1
 CRAWL_PUSHED = FOLDED + 1  # folded forward (phase 1), shoved off its hands and feet at CRAWL_PUSH_TIME
 ROLL_PUSHED = FOLDED + 2  # lying prone, shoved while it works its way up (phase 0) at ROLL_PUSH_TIME
+ON_BACK = FOLDED + 3  # lying supine, then on its side: phase 0 rolls them onto their front
+ON_SIDE = FOLDED + 4
 CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
@@ -68,13 +70,17 @@ def rise():
     builder.add_push(time=CRAWL_PUSH_TIME, force=(0.0, 1500.0, 0.0), duration=0.2, character=CRAWL_PUSHED)
     builder.add_character(position=(3.0 * ROLL_PUSHED, 0.0), drop_height=0.05, lying="prone", seed=10)
     builder.add_push(time=ROLL_PUSH_TIME, force=(0.0, 2000.0, 0.0), duration=0.25, character=ROLL_PUSHED)
+    builder.add_character(_morph(0.85), position=(3.0 * ON_BACK, 0.0), drop_height=0.05, lying="supine", seed=11)
+    builder.add_character(_morph(1.15), position=(3.0 * ON_SIDE, 0.0), drop_height=0.05, lying="side", seed=12)
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
-    phases, pelvis = [], []
+    phases, pelvis, stages = [], [], []
     for _ in range(int(SECONDS * model.physics_config.fps)):
         sim.step_frame()
         phases.append(sim.phases().copy())
         pelvis.append(sim.body_transforms()[:, 0, 2].copy())
+        stages.append(sim.state.rise.stage.numpy().copy())
+    sim.stages = np.array(stages)  # rise stage per frame and character (phase 0: 0 roll, 1 push-up, 2 tuck)
     return model, sim, np.array(phases), np.array(pelvis)
 
 
@@ -154,3 +160,17 @@ def test_rise_controller_writes_no_body_forces(rise):
     torque = control.physics.joint_f.numpy().reshape(model.character_count, -1)
     assert np.abs(torque[:, :6]).max() == 0.0, "root DoFs must not be actuated"
     assert np.abs(torque[:, 6:]).max() > 1.0, "the rise does actuate the joints"
+
+
+@pytest.mark.parametrize("character", [ON_BACK, ON_SIDE], ids=["supine", "side"])
+def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
+    """Phase 0's roll: a body lying on its back (or on its side, which settles onto its back) plants its leading
+    foot, bridges off it and reaches across, and ends on its front: the push-up stage starts, which needs the
+    pelvis's belly axis pointing down (below -0.6 vertical). Before this roll, supine bodies never turned over."""
+    _model, sim, phases, _pelvis = rise
+    rolling = phases[:, character] == cr.RisePhase.ROLLING
+    assert rolling.any()
+    on_front = rolling & (sim.stages[:, character] >= 1)
+    assert on_front.any(), "never got onto its front"
+    first = int(np.argmax(on_front)) / 60.0
+    assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
