@@ -619,6 +619,9 @@ def _update_characters(
     use_ik = int(0)
     legs_joint = int(0)
     push_arms = int(0)  # planted arms straighten under the shoulders (a push-up) instead of tracking the model
+    # collapsed onto its side (pelvis rolled past ~45° and low): no rise pose has that, so the attempt is over
+    # (the height tests alone miss it: a pelvis on its side sits a half-width, ~0.15-0.25 m, above the ground)
+    on_side = int(wp.abs(side_axis[2]) > 0.7 and P[2] < 0.4 * stand_h)
 
     if new_phase == ROLLING:
         if phase != ROLLING:
@@ -751,7 +754,7 @@ def _update_characters(
                 rise_pelvis_cmd[c] = P
                 rise_pitch_cmd[c] = pelvis_pitch
                 _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
-            elif phase_time > ROLL_TIMEOUT + 6.0 or P[2] < ankle_h + 0.04:
+            elif phase_time > ROLL_TIMEOUT + 6.0 or P[2] < ankle_h + 0.04 or on_side == 1:
                 new_phase = SETTLING
         else:
             use_ik = 1
@@ -872,7 +875,9 @@ def _update_characters(
             new_phase = LIFTING
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
-        elif phase_time > CRAWL_TIMEOUT or (P[2] < ankle_h + 0.06 and phase_time > 2.0) or belly[2] > 0.2:
+        elif (
+            phase_time > CRAWL_TIMEOUT or (P[2] < ankle_h + 0.06 and phase_time > 2.0) or belly[2] > 0.2 or on_side == 1
+        ):
             # no progress, collapsed, or rolled off the front: fall back and try again
             new_phase = SETTLING
 
