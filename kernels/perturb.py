@@ -102,10 +102,7 @@ def _freeze_quarantined(
         return
     i = c * BODY_COUNT + b
     q = body_q_out[i]
-    p = wp.transform_get_translation(q)
-    r = wp.transform_get_rotation(q)
-    finite = wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])
-    finite = finite and wp.isfinite(r[0]) and wp.isfinite(r[1]) and wp.isfinite(r[2]) and wp.isfinite(r[3])
+    finite = wp.isfinite(wp.transform_get_translation(q)) and wp.isfinite(wp.transform_get_rotation(q))
     if park == 1 or not finite:
         # Park the broken character far away in the air (not below the ground: the ground plane is a half-space
         # and would push back): non-finite values can no longer reach the broad phase or its neighbours. Only
