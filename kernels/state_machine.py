@@ -126,6 +126,7 @@ CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
 RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fall [m/s] (rising peaks at ~1.5)
+SUPPORT_DAMP_MAX = wp.constant(4.9)  # cap of the weight support's CoM damping [m/s^2] (0.5 g)
 
 
 @wp.func
@@ -319,6 +320,14 @@ def _pair_split(x: wp.vec3, a: wp.vec3, b: wp.vec3):
     if n2 < 1.0e-8:
         return 0.5
     return wp.clamp(wp.dot(_horizontal(x - a), ab) / n2, 0.0, 1.0)
+
+
+@wp.func
+def _clamp_length(v: wp.vec3, max_length: float):
+    n = wp.length(v)
+    if n > max_length:
+        return v * (max_length / n)
+    return v
 
 
 @wp.func
@@ -1094,8 +1103,10 @@ def _update_characters(
             joint_q_in,
             com,
             # weight support plus CoM damping: without the damping the weight support adds to the legs'
-            # extension and the body overshoots the top of a rise (a hop)
-            mass * (wp.vec3(0.0, 0.0, 9.81) - 12.0 * com_vel),
+            # extension and the body overshoots the top of a rise (a hop). The damping is capped: the push-up
+            # starts while the roll's landing is still moving (up to 4 m/s), and 12 v of that through the limbs'
+            # Jacobians spun a light foot to ~1,700 rad/s on a strong character (its torque clamp let it through)
+            mass * (wp.vec3(0.0, 0.0, 9.81) - _clamp_length(12.0 * com_vel, SUPPORT_DAMP_MAX)),
             weight,
             knee_support,
         )

@@ -46,6 +46,7 @@ CRAWL_PUSHED = FOLDED + 1  # folded forward (phase 1), shoved off its hands and 
 ROLL_PUSHED = FOLDED + 2  # lying prone, shoved while it works its way up (phase 0) at ROLL_PUSH_TIME
 ON_BACK = FOLDED + 3  # lying supine, then on its side: phase 0 rolls them onto their front
 ON_SIDE = FOLDED + 4
+STRONG = FOLDED + 5  # lying supine at 3x nominal strength: lands on its front from the roll at full torque
 CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
@@ -72,6 +73,8 @@ def rise():
     builder.add_push(time=ROLL_PUSH_TIME, force=(0.0, 2000.0, 0.0), duration=0.25, character=ROLL_PUSHED)
     builder.add_character(_morph(0.85), position=(3.0 * ON_BACK, 0.0), drop_height=0.05, lying="supine", seed=11)
     builder.add_character(_morph(1.15), position=(3.0 * ON_SIDE, 0.0), drop_height=0.05, lying="side", seed=12)
+    strong = cr.Morphology(strength=3.0)
+    builder.add_character(strong, position=(3.0 * STRONG, 0.0), drop_height=0.05, lying="supine", seed=10)
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
     phases, pelvis, stages = [], [], []
@@ -174,3 +177,14 @@ def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     assert on_front.any(), "never got onto its front"
     first = int(np.argmax(on_front)) / 60.0
     assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
+
+
+def test_a_strong_character_lands_from_the_roll_without_going_unstable(rise):
+    """At the end of the roll the body drops onto its front and the push-up's weight support starts while it is
+    still moving. The support's CoM damping (a virtual force realised as joint torques) grew with the landing
+    speed without bound: at 3x strength the clamp let it through and spun a foot to ~1,700 rad/s (quarantined
+    at 2.5 s, as were 12 of 18 strong supine and side-lying probes within 8 s). It is capped now."""
+    _model, sim, phases, _pelvis = rise
+    assert (sim.stages[:, STRONG] >= 1).any(), "never reached the push-up (the landing this test is about)"
+    assert not (phases[:, STRONG] == cr.RisePhase.QUARANTINED).any()
+    assert sim.metrics()["time_quarantined"][STRONG] < 0
