@@ -126,7 +126,7 @@ CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
 RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fall [m/s] (rising peaks at ~1.5)
-SUPPORT_DAMP_MAX = wp.constant(4.9)  # cap of the weight support's CoM damping [m/s^2] (0.5 g)
+SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
 
 
 @wp.func
