@@ -27,6 +27,7 @@ from .common import (
     ABDOMEN,
     BODY_COUNT,
     CHEST,
+    CONTACT_HEIGHT,
     COORD_COUNT,
     DOF_COUNT,
     FOOT_L,
@@ -413,6 +414,32 @@ def _arm_ik(
     desired[k0 + 2] = rot
     desired[k0 + 3] = elbow
     return desired
+
+
+@wp.func
+def _leg_touches(
+    body_q: wp.array[wp.transform],
+    base: int,
+    i: int,
+    on_knee: float,
+    foot_offset: wp.vec3,
+    foot_half: wp.vec3,
+    shin_radius: float,
+):
+    """1 if leg ``i`` (0 left, 1 right) touches the ground where it bears: the knee when kneeling (``on_knee`` > 0),
+    else any corner of the foot box."""
+    if on_knee > 0.0:
+        knee = wp.transform_get_translation(body_q[base + SHIN_L + 3 * i])
+        return int(knee[2] < shin_radius + 2.0 * CONTACT_HEIGHT)
+    X = body_q[base + FOOT_L + 3 * i]
+    low = float(1.0e6)
+    for k in range(8):
+        sx = 1.0 - 2.0 * float(k % 2)
+        sy = 1.0 - 2.0 * float((k // 2) % 2)
+        sz = 1.0 - 2.0 * float(k // 4)
+        p = wp.transform_point(X, foot_offset + wp.vec3(sx * foot_half[0], sy * foot_half[1], sz * foot_half[2]))
+        low = wp.min(low, p[2])
+    return int(low < 2.0 * CONTACT_HEIGHT)
 
 
 @wp.func
@@ -1064,16 +1091,18 @@ def _update_characters(
             if rise_limb_mode[c, i] == LIMB_PLANTED:
                 n_planted += 1.0
                 hands += rise_limb_target[c, i]
+        knees = 0.5 * (
+            wp.transform_get_translation(body_q_in[base + SHIN_L])
+            + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
+        )
+        rear = 0.5 * (foot_l + foot_r)
+        if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3):
+            # on hands and knees (the feet take over once the toes carry the body); also while the hands are
+            # still swinging into place, or the feet's chains would get the whole weight
+            rear = knees
+            knee_support = wp.vec2(1.0, 1.0)
         if n_planted > 0.0:
             hands = hands / n_planted
-            knees = 0.5 * (
-                wp.transform_get_translation(body_q_in[base + SHIN_L])
-                + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
-            )
-            rear = 0.5 * (foot_l + foot_r)
-            if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3):
-                rear = knees  # on hands and knees (the feet take over once the toes carry the body)
-                knee_support = wp.vec2(1.0, 1.0)
             # the share of the weight on the hands grows as the CoM gets closer to them
             hand_share = _pair_split(com, rear, hands)
             for i in range(2):
@@ -1089,6 +1118,32 @@ def _update_characters(
         gc_scale = 1.0 - phase_time / 1.5
     if bearing == 1:
         right = _pair_split(com, foot_l, foot_r)
+        # only a leg on the ground bears: a support torque (Jᵀ F) on a leg in the air spins its light foot
+        # (a child-sized body landing from the roll with one leg still crossed over: ~500 rad/s in one substep)
+        touch_l = _leg_touches(
+            body_q_in,
+            base,
+            0,
+            knee_support[0],
+            body_shape_offset[c, FOOT_L],
+            body_half_extent[c, FOOT_L],
+            body_half_extent[c, SHIN_L][0],
+        )
+        touch_r = _leg_touches(
+            body_q_in,
+            base,
+            1,
+            knee_support[1],
+            body_shape_offset[c, FOOT_R],
+            body_half_extent[c, FOOT_R],
+            body_half_extent[c, SHIN_L + 3][0],
+        )
+        if touch_l == 0 and touch_r == 1:
+            right = 1.0
+        elif touch_l == 1 and touch_r == 0:
+            right = 0.0
+        elif touch_l == 0 and touch_r == 0:
+            feet_share = 0.0
         weight[2] = feet_share * (1.0 - right)
         weight[3] = feet_share * right
     ff = vec31()

@@ -188,3 +188,24 @@ def test_a_strong_character_lands_from_the_roll_without_going_unstable(rise):
     assert (sim.stages[:, STRONG] >= 1).any(), "never reached the push-up (the landing this test is about)"
     assert not (phases[:, STRONG] == cr.RisePhase.QUARANTINED).any()
     assert sim.metrics()["time_quarantined"][STRONG] < 0
+
+
+def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
+    """A 1 m, 16 kg body has feet light enough that the push-up's weight support alone spun one as the roll
+    landed: with the hands still swinging into place the support went through both feet's chains (Jᵀ F), and the
+    leg still crossed over from the roll was in the air (~500 rad/s in one substep). 11 of 20 supine and
+    side-lying children were quarantined within 6 s, these 6 seeds by 2.8 s. Only legs on the ground bear now,
+    through the knees on hands and knees."""
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=5, rise=True)
+    child = cr.Morphology(height=1.0, mass=16.0)
+    seeds = (10, 12, 13, 14, 15, 18)
+    for k, seed in enumerate(seeds):
+        builder.add_character(child, position=(3.0 * k, 0.0), drop_height=0.05, lying="supine", seed=seed)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    reached = np.zeros(len(seeds), dtype=bool)
+    for _ in range(int(3.5 * model.physics_config.fps)):
+        sim.step_frame()
+        reached |= sim.state.rise.stage.numpy() >= 1
+        assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
+    assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
