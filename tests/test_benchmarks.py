@@ -128,3 +128,13 @@ def test_throughput_interface(tmp_path, layout):
         ):
             assert key in r, key
     assert (tmp_path / "t.png").stat().st_size > 0
+
+
+def test_stability_probe_interface(tmp_path):
+    data, stdout = _run(
+        ["benchmarks/stability.py", "--device", "cpu", "--types", "1", "--seconds", "2.5"], tmp_path / "stab.json"
+    )
+    for key in ("unstable", "unstable_lying", "unstable_types", "workload_ok", "characters", "device", "records"):
+        assert key in data, key
+    assert data["characters"] == 4 and len(data["records"]) == 4
+    assert data["workload_ok"] and "stability.unstable " in stdout
