@@ -43,11 +43,11 @@ class ContactMaterial:
         self.kd = kd
         """Contact damping [N·s/m] (penalty solvers only)."""
         self.margin = margin
+        """Contact detection gap [m]: contacts closer than this are found ahead of time, so a body that
+        falls fast between two collision passes (one per frame) does not sink in before it is caught."""
         self.skin = skin
         """Collision skin [m]: contacts resolve this far outside the shape, which keeps fast impacts (~7 mm
         of travel per step at 4 m/s) from sinking the visible geometry into the ground."""
-        """Contact detection gap [m]: contacts closer than this are found ahead of time, so a body that
-        falls fast between two collision passes (one per frame) does not sink in before it is caught."""
 
 
 def add_character_articulation(
