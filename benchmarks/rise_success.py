@@ -120,6 +120,12 @@ def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0)
     return builder.finalize(device=device), records
 
 
+def print_phase_counts(sim: cr.CrowdSimulator):
+    """Progress line: the simulated time and how many characters are in each phase."""
+    counts = sim.phase_counts()
+    print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=256)
@@ -162,8 +168,7 @@ def main():
             hit = (ph == int(cr.RisePhase.STANDING)) & (first_standing < 0)
             first_standing[hit] = sim.time
         if f % max(1, frames // 10) == 0:
-            counts = sim.phase_counts()
-            print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
+            print_phase_counts(sim)
     wall = time.perf_counter() - t0
     m = sim.metrics()
     phases = sim.phases()

@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 import warp as wp
+from rise_success import print_phase_counts  # the same progress line as the rise benchmark
 
 import crowdrise as cr
 
@@ -82,8 +83,7 @@ def main():
         # host read-back each frame: a probe, not a throughput measurement
         rolled |= sim.phases() == int(cr.RisePhase.ROLLING)
         if f % max(1, frames // 5) == 0:
-            counts = sim.phase_counts()
-            print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
+            print_phase_counts(sim)
     wall = time.perf_counter() - t0
     m = sim.metrics()
     phases = sim.phases()
