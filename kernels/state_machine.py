@@ -943,8 +943,7 @@ def _update_characters(
         cmd = rise_pelvis_cmd[c]
         # primary: shift the pelvis against the CoM error (the pelvis carries most of the mass)
         shift = -0.8 * err - 0.2 * _horizontal(com_vel)
-        if wp.length(shift) > 0.04:
-            shift = shift * (0.04 / wp.length(shift))  # the legs can move the pelvis only so far; lean does the rest
+        shift = _clamp_length(shift, 0.04)  # the legs can move the pelvis only so far; lean does the rest
         target_xy = _horizontal(P) + shift
         z0 = rise_lift_start[c][1]
         z_top = stand_h  # the legs end straight, as the standing pose has them (no snap when it takes over)

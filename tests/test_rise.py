@@ -170,12 +170,12 @@ def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     """Phase 0's roll: a body lying on its back (or on its side, which settles onto its back) plants its leading
     foot, bridges off it and reaches across, and ends on its front: the push-up stage starts, which needs the
     pelvis's belly axis pointing down (below -0.6 vertical). Before this roll, supine bodies never turned over."""
-    _model, sim, phases, _pelvis = rise
+    model, sim, phases, _pelvis = rise
     rolling = phases[:, character] == cr.RisePhase.ROLLING
     assert rolling.any()
     on_front = rolling & (sim.stages[:, character] >= 1)
     assert on_front.any(), "never got onto its front"
-    first = int(np.argmax(on_front)) / 60.0
+    first = int(np.argmax(on_front)) / model.physics_config.fps
     assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
 
 
