@@ -9,9 +9,12 @@ over. Counted on the device every frame: falls (a character entering FALLING), r
 quarantined; read back once per simulated minute with the phase counts, non-finite states, quarantined
 characters, host and GPU memory. Per simulated minute it prints flat ``name.metric value`` lines; the JSON
 holds the per-minute rows and the verdict: zero non-finite characters, no memory growth after the first minute
-(within ``--memory-slack-mb``), and the rise rate (rises per fall) per minute.
+(within ``--memory-slack-mb``), the rise rate (rises per fall) per minute, and whether the crowd keeps getting
+up: the fraction of (unquarantined) characters standing at the end of the last minute is at least
+``STANDING_KEPT`` of the first minute's.
 
-Exit status 1 when a character went non-finite, memory grew, or nothing fell (the workload did not happen).
+Exit status 1 when a character went non-finite, memory grew, nothing fell (the workload did not happen), or
+the standing fraction decayed (knocked-down characters do not get back up).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ FALLING = wp.constant(int(RisePhase.FALLING))
 ROLLING = wp.constant(int(RisePhase.ROLLING))
 LIFTING = wp.constant(int(RisePhase.LIFTING))
 QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))
+STANDING_KEPT = 0.8  # share of the first minute's standing fraction the last minute must keep [1]
 
 
 @wp.kernel
@@ -309,6 +313,8 @@ def main():
         }
         for c in np.nonzero(q_from >= 0)[0]
     ]
+    # of the characters not quarantined, the fraction on their feet at the end of each minute
+    standing = [r["standing"] / max(args.characters - r["quarantined"], 1) for r in rows]
     verdict = {
         "zero_non_finite": non_finite == 0,
         "quarantined_at_end": rows[-1]["quarantined"] if rows else 0,
@@ -328,13 +334,20 @@ def main():
         "falls": total_falls,
         "rises": total_rises,
         "rise_rate_per_minute": [r["rise_rate"] for r in rows],
+        "standing_fraction_per_minute": standing,
+        # the crowd keeps getting up: the last minute's standing fraction is at least STANDING_KEPT of the first's
+        # (None for a single-minute run)
+        "standing_stable": None if len(standing) < 2 else standing[-1] >= STANDING_KEPT * standing[0],
         "workload_ok": total_falls > 0,
     }
     for k, v in verdict.items():
         if isinstance(v, dict):
             for key, count in v.items():
                 print(f"soak.{k}.{key} {count}")
-        elif not isinstance(v, list):
+        elif isinstance(v, list):
+            if k == "standing_fraction_per_minute":
+                print(f"soak.{k} {' '.join(f'{x:.3f}' for x in v)}")
+        else:
             print(f"soak.{k} {v}")
     print(f"soak.wall_s {wall_total:.1f}")
     print(f"soak.realtime_factor {60.0 * args.minutes / wall_total:.2f}")
@@ -357,7 +370,12 @@ def main():
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
-    ok = verdict["zero_non_finite"] and verdict["no_memory_growth"] and verdict["workload_ok"]
+    ok = (
+        verdict["zero_non_finite"]
+        and verdict["no_memory_growth"]
+        and verdict["workload_ok"]
+        and verdict["standing_stable"] is not False
+    )
     raise SystemExit(0 if ok else 1)
 
 
