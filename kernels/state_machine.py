@@ -123,6 +123,11 @@ ROLL_TIMEOUT = wp.constant(6.0)
 ROLL_PREP = wp.constant(1.0)  # roll from the back: time to plant the leading foot before bridging off it [s]
 ROLL_CROSS = wp.constant(0.5)  # sine of the pelvis roll at which the leading arm reaches across the body [1]
 ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [1]
+# Crowd-aware roll (shared world only): the roll sweeps the pelvis ~0.5 m to the far side and swings the leading
+# arm and leg across; in a dense crowd that knocked standing neighbours over (15 of 50 soak falls rooted in a roll).
+ROLL_CLEAR = wp.constant(1.3)  # a standing or lifting pelvis nearer than this on the roll's side blocks it [m]
+ROLL_WAIT = wp.constant(4.0)  # longest rest, both sides blocked, before rolling toward the freer one anyway [s]
+ROLL_FLIP_MAX = wp.constant(0.5)  # side-axis tilt up to which the lower side may lead instead (near supine) [1]
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
@@ -314,6 +319,19 @@ def _horizontal(v: wp.vec3):
 
 
 @wp.func
+def _roll_clearance(body_q: wp.array[wp.transform], phase: wp.array[wp.int32], c: int, P: wp.vec3, away: wp.vec3):
+    """Horizontal distance to the nearest standing or lifting pelvis on the ``away`` side of ``P`` [m], capped
+    at ROLL_CLEAR: the room a roll toward ``away`` has before its swinging limbs reach someone on their feet."""
+    clear = float(ROLL_CLEAR)
+    for k in range(phase.shape[0]):
+        if k != c and (phase[k] == STANDING or phase[k] == LIFTING):
+            rel = _horizontal(wp.transform_get_translation(body_q[k * BODY_COUNT + PELVIS]) - P)
+            if wp.dot(rel, away) > 0.0:
+                clear = wp.min(clear, wp.length(rel))
+    return clear
+
+
+@wp.func
 def _pair_split(x: wp.vec3, a: wp.vec3, b: wp.vec3):
     """Where the horizontal projection of ``x`` falls on the segment a→b, 0 at ``a`` and 1 at ``b``."""
     ab = _horizontal(b - a)
@@ -486,6 +504,7 @@ def _update_characters(
     target_rate: float,
     rise_enabled: int,
     com_mapping: int,
+    crowd_aware: int,
     dt: float,
     # State in:
     time_in: wp.array[float],
@@ -634,8 +653,31 @@ def _update_characters(
             if rest_timer == 0.0 and max_lin > 3.0 * rest_linear_speed:
                 new_phase = SETTLING
             elif rise_enabled != 0:
-                new_phase = ROLLING
-                metrics_out[c, M_ATTEMPTS] = metrics_in[c, M_ATTEMPTS] + 1.0
+                # which side leads the roll: the upper one, so a body on its side rolls straight onto its front
+                roll_top = int(side_axis[2] < 0.0)
+                go = int(1)
+                if crowd_aware != 0 and belly[2] >= -0.6:
+                    # (Prone bodies do not roll.) The roll led by side s = +-1 (see ROLLING) turns the body
+                    # about its long axis, leading side up, and travels toward -s (long axis x up). Check both
+                    # directions for people on their feet: prefer a free one, else rest and wait, else roll
+                    # toward the freer side.
+                    across = _horizontal(wp.cross(long_axis, wp.vec3(0.0, 0.0, 1.0)))
+                    across = across / wp.max(wp.length(across), 1.0e-6)
+                    s_top = 1.0 - 2.0 * float(roll_top)
+                    clear_top = _roll_clearance(body_q_in, phase_in, c, P, across * (-s_top))
+                    clear_flip = float(0.0)  # a body on its side cannot lead with its lower side
+                    if wp.abs(side_axis[2]) < ROLL_FLIP_MAX:
+                        clear_flip = _roll_clearance(body_q_in, phase_in, c, P, across * s_top)
+                    if clear_top < ROLL_CLEAR and clear_flip >= ROLL_CLEAR:
+                        roll_top = 1 - roll_top
+                    elif clear_top < ROLL_CLEAR and phase_time < ROLL_WAIT:
+                        go = 0
+                    elif clear_top < ROLL_CLEAR and clear_flip > clear_top:
+                        roll_top = 1 - roll_top
+                if go == 1:
+                    new_phase = ROLLING
+                    rise_roll_top[c] = roll_top
+                    metrics_out[c, M_ATTEMPTS] = metrics_in[c, M_ATTEMPTS] + 1.0
     if phase == QUARANTINED:
         new_phase = QUARANTINED
 
@@ -662,10 +704,7 @@ def _update_characters(
     if new_phase == ROLLING:
         if phase != ROLLING:
             rise_stage[c] = 0
-            rise_tuck[c] = 0.0
-            rise_roll_top[c] = 0
-            if side_axis[2] < 0.0:
-                rise_roll_top[c] = 1
+            rise_tuck[c] = 0.0  # rise_roll_top was chosen on leaving RESTING
         if rise_stage[c] == 0 and belly[2] < -0.6:
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
             rise_stage[c] = 1
@@ -1269,6 +1308,8 @@ def update_characters(model, state_in, state_out, control):
             drv.target_rate,
             int(model.rise_enabled),
             int(model.com_mapping),
+            # separate worlds: other characters' positions are not this one's surroundings
+            int(model.physics_config.shared_world and model.character_count > 1),
             model.dt,
             state_in.time,
             state_in.physics.body_q,

@@ -209,3 +209,29 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
         reached |= sim.state.rise.stage.numpy() >= 1
         assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
     assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
+
+
+def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits():
+    """In a crowd the roll's sweep (the pelvis travels ~0.5 m to one side, the leading arm and leg swing across)
+    knocked standing neighbours over. This supine body rolls toward +y on its own; with someone standing 0.9 m
+    away on that side it leads with its other side and rolls away from them, and with people standing on both
+    sides it rests and waits (up to ROLL_WAIT) instead of rolling into either."""
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=True), seed=5, rise=True)
+    builder.add_character(position=(0.0, 0.0), drop_height=0.05, lying="supine", seed=11)
+    builder.add_character(position=(0.0, 0.9))
+    builder.add_character(position=(10.0, 0.0), drop_height=0.05, lying="supine", seed=11)
+    builder.add_character(position=(10.0, 0.9))
+    builder.add_character(position=(10.0, -0.9))
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    y0 = sim.body_transforms()[0, 0, 1]
+    landed_y = None
+    for _ in range(int(3.5 * model.physics_config.fps)):
+        sim.step_frame()
+        if landed_y is None and sim.state.rise.stage.numpy()[0] >= 1:
+            landed_y = sim.body_transforms()[0, 0, 1]
+    phases = sim.phases()
+    assert landed_y is not None, "never rolled onto its front"
+    assert landed_y < y0 - 0.2, "rolled toward the standing neighbour"
+    assert (phases[[1, 3, 4]] == cr.RisePhase.STANDING).all()
+    assert phases[2] == cr.RisePhase.RESTING, "blocked on both sides: still waiting"
