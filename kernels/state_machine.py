@@ -125,8 +125,8 @@ ROLL_CROSS = wp.constant(0.5)  # sine of the pelvis roll at which the leading ar
 ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [1]
 # Crowd-aware roll (shared world only): the roll sweeps the pelvis ~0.5 m to the far side and swings the leading
 # arm and leg across; in a dense crowd that knocked standing neighbours over (15 of 50 soak falls rooted in a roll).
+# Blocked on both sides, the body stays RESTING until a side clears (someone nearby falls or leaves).
 ROLL_CLEAR = wp.constant(1.3)  # a standing or lifting pelvis nearer than this on the roll's side blocks it [m]
-ROLL_WAIT = wp.constant(4.0)  # longest rest, both sides blocked, before rolling toward the freer one anyway [s]
 ROLL_FLIP_MAX = wp.constant(0.5)  # side-axis tilt up to which the lower side may lead instead (near supine) [1]
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
@@ -659,8 +659,8 @@ def _update_characters(
                 if crowd_aware != 0 and belly[2] >= -0.6:
                     # (Prone bodies do not roll.) The roll led by side s = +-1 (see ROLLING) turns the body
                     # about its long axis, leading side up, and travels toward -s (long axis x up). Check both
-                    # directions for people on their feet: prefer a free one, else rest and wait, else roll
-                    # toward the freer side.
+                    # directions for people on their feet: prefer a free one, else rest until one clears. It
+                    # never rolls toward someone standing (a timed fallback that did knocked them over).
                     across = _horizontal(wp.cross(long_axis, wp.vec3(0.0, 0.0, 1.0)))
                     across = across / wp.max(wp.length(across), 1.0e-6)
                     s_top = 1.0 - 2.0 * float(roll_top)
@@ -670,10 +670,8 @@ def _update_characters(
                         clear_flip = _roll_clearance(body_q_in, phase_in, c, P, across * s_top)
                     if clear_top < ROLL_CLEAR and clear_flip >= ROLL_CLEAR:
                         roll_top = 1 - roll_top
-                    elif clear_top < ROLL_CLEAR and phase_time < ROLL_WAIT:
-                        go = 0
-                    elif clear_top < ROLL_CLEAR and clear_flip > clear_top:
-                        roll_top = 1 - roll_top
+                    elif clear_top < ROLL_CLEAR:
+                        go = 0  # blocked both ways: rest until a side clears (never roll into someone standing)
                 if go == 1:
                     new_phase = ROLLING
                     rise_roll_top[c] = roll_top

@@ -215,7 +215,8 @@ def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits
     """In a crowd the roll's sweep (the pelvis travels ~0.5 m to one side, the leading arm and leg swing across)
     knocked standing neighbours over. This supine body rolls toward +y on its own; with someone standing 0.9 m
     away on that side it leads with its other side and rolls away from them, and with people standing on both
-    sides it rests and waits (up to ROLL_WAIT) instead of rolling into either."""
+    sides it rests and keeps waiting (past the 4 s after which a timed fallback rolled) instead of rolling into
+    either."""
     builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=True), seed=5, rise=True)
     builder.add_character(position=(0.0, 0.0), drop_height=0.05, lying="supine", seed=11)
     builder.add_character(position=(0.0, 0.9))
@@ -226,7 +227,7 @@ def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits
     sim = cr.CrowdSimulator(model)
     y0 = sim.body_transforms()[0, 0, 1]
     landed_y = None
-    for _ in range(int(3.5 * model.physics_config.fps)):
+    for _ in range(int(5.0 * model.physics_config.fps)):
         sim.step_frame()
         if landed_y is None and sim.state.rise.stage.numpy()[0] >= 1:
             landed_y = sim.body_transforms()[0, 0, 1]
