@@ -128,6 +128,10 @@ ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [
 # Blocked on both sides, the body stays RESTING until a side clears (someone nearby falls or leaves).
 ROLL_CLEAR = wp.constant(1.3)  # a standing or lifting pelvis nearer than this on the roll's side blocks it [m]
 ROLL_FLIP_MAX = wp.constant(0.5)  # side-axis tilt up to which the lower side may lead instead (near supine) [1]
+# The scan reads every character's pelvis (O(N) per resting body, ~0.1 ms of latency per tick on an H100 at
+# N = 1,000, which doubled the soak's step time when it ran on every tick); one tick in 30 (every 50 ms at 600 Hz)
+# costs a resting body at most that much delay, and on the other ticks no thread of the launch scans.
+ROLL_CHECK_TICKS = wp.constant(30)
 CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
@@ -656,7 +660,9 @@ def _update_characters(
                 # which side leads the roll: the upper one, so a body on its side rolls straight onto its front
                 roll_top = int(side_axis[2] < 0.0)
                 go = int(1)
-                if crowd_aware != 0 and belly[2] >= -0.6:
+                if crowd_aware != 0 and belly[2] >= -0.6 and int(t / dt + 0.5) % ROLL_CHECK_TICKS != 0:
+                    go = 0  # the neighbour scan runs on every ROLL_CHECK_TICKS-th tick only (below)
+                elif crowd_aware != 0 and belly[2] >= -0.6:
                     # (Prone bodies do not roll.) The roll led by side s = +-1 (see ROLLING) turns the body
                     # about its long axis, leading side up, and travels toward -s (long axis x up). Check both
                     # directions for people on their feet: prefer a free one, else rest until one clears. It
