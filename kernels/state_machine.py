@@ -136,6 +136,21 @@ CRAWL_TIMEOUT = wp.constant(14.0)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
 RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fall [m/s] (rising peaks at ~1.5)
+# Phase 0 stage 1 (push-up to hands and knees):
+HK_ELBOW_BACK = wp.constant(1.0)  # push-up elbows point up and back
+HK_ELBOW_FLARE = wp.constant(0.5)  # ... and out to the side (the shoulder extends only 50 deg)
+HK_HAND_OUT = wp.constant(0.25)  # palm goal outside the lying shoulder [m]
+HK_HAND_BACK = wp.constant(0.15)  # ... and behind it [m]
+HK_HOVER = wp.constant(0.12)  # palm height over the ground while still away from its goal [m]
+HK_SWING = wp.constant(1.2)  # shortest hand swing [s] (the targets move at the bounded rate)
+HK_PLACED = wp.constant(0.1)  # palm within this of its target before the push [m]
+HK_PLACE_TIMEOUT = wp.constant(2.5)  # ... or this long after the swing began [s]
+HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of the arm from the palm (hips straight)
+HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
+HK_KEEP_SLANT = wp.constant(1.0)  # share of the arm's present horizontal slant the push keeps
+HK_FWD_SLANT = wp.constant(1.0)  # ... share of a forward slant (palm ahead of the shoulder) it removes
+HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
+HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
 SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
 
 
@@ -410,6 +425,21 @@ def _shoulder_point(body_q: wp.array[wp.transform], joint_X_p: wp.array[wp.trans
 
 
 @wp.func
+def _push_shoulder(palm: wp.vec3, shoulder: wp.vec3, arm_len: float, heading: wp.vec3):
+    """Shoulder goal of a planted arm that pushes [m]: ``arm_len`` from the palm along the arm's present
+    horizontal slant (a goal straight above a palm behind the shoulder shoves the palm back: it slid 0.4 m,
+    measured); the legs bring the body over the hands."""
+    across = HK_KEEP_SLANT * _horizontal(shoulder - palm)
+    back = wp.dot(across, heading)
+    if back < 0.0:
+        # a palm ahead of its shoulder pushes the body back (measured: it drifted back ~0.5 m/s and the palms
+        # ended 0.6 m ahead): that part of the slant is not kept, the shoulder is aimed over the palm
+        across = across - HK_FWD_SLANT * back * heading
+    across = _clamp_length(across, 0.8 * arm_len)
+    return palm + across + wp.vec3(0.0, 0.0, wp.sqrt(arm_len * arm_len - wp.dot(across, across)))
+
+
+@wp.func
 def _arm_ik(
     shoulder: wp.vec3,
     target: wp.vec3,
@@ -420,14 +450,23 @@ def _arm_ik(
     reach: float,
     k0: int,
     desired: vec31,
+    elbow_back: float,
 ):
     """Writes the shoulder and elbow angles that put the palm at ``target`` into ``desired`` (from DoF ``k0``).
 
     Elbows point toward the feet and a little out (push-up elbows; toward the back they would wing up); the
-    style's swivel angle turns them about the shoulder-to-palm axis.
+    style's swivel angle turns them about the shoulder-to-palm axis. ``elbow_back`` tilts them toward the
+    back: a prone body's hand beside the chest is only reachable with the elbow up (flat on the floor the
+    elbow would have to fold past its limit).
     """
-    elbow_dir = -wp.quat_rotate(chest, wp.vec3(0.0, 0.0, 1.0)) + 0.3 * sgn * wp.quat_rotate(
-        chest, wp.vec3(0.0, 1.0, 0.0)
+    elbow_dir = (
+        -wp.quat_rotate(chest, wp.vec3(0.0, 0.0, 1.0))
+        + 0.3 * sgn * wp.quat_rotate(chest, wp.vec3(0.0, 1.0, 0.0))
+        + elbow_back
+        * (
+            HK_ELBOW_FLARE * sgn * wp.quat_rotate(chest, wp.vec3(0.0, 1.0, 0.0))
+            - wp.quat_rotate(chest, wp.vec3(1.0, 0.0, 0.0))
+        )
     )
     pole = _swivel(elbow_dir, target - shoulder, -sgn * swivel)
     flex, abduct, rot, elbow, _forearm_dir = limb_ik(shoulder, target, upper_arm, reach, chest, pole, sgn, 1.0)
@@ -720,7 +759,9 @@ def _update_characters(
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 shoulder = P + wp.quat_rotate(qP, wp.vec3(0.0, sgn * shoulder_y, shoulder_dz))
-                goal = _horizontal(shoulder) + lat * (sgn * 0.12) - h * 0.1  # beside the chest, push-up width
+                # beside the chest, push-up width: the palm can come no closer to a prone body's shoulder (0.12 m
+                # above the ground) than ~0.3 m with the elbow within its range
+                goal = _horizontal(shoulder) + lat * (sgn * HK_HAND_OUT) - h * HK_HAND_BACK
                 tip = tip_l
                 if i == 1:
                     tip = tip_r
@@ -729,6 +770,7 @@ def _update_characters(
                 rise_limb_t[c, i] = 0.0
                 rise_limb_mode[c, i] = LIMB_SWING
             _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
+            rise_tuck[c] = 0.0  # stage 1's clock
         if rise_stage[c] == 0:
             # Supine or on the side: roll over the front (paper phase 0), led by the upper side's arm and leg.
             s = 1.0
@@ -822,6 +864,7 @@ def _update_characters(
                     reach,
                     SHOULDER_L + 4 * i,
                     desired,
+                    0.0,
                 )
             if new_phase == LIFTING:
                 rise_stage[c] = 0
@@ -837,17 +880,32 @@ def _update_characters(
                 new_phase = SETTLING
         else:
             use_ik = 1
+            rise_tuck[c] = rise_tuck[c] + dt  # stage 1's clock
+            # the swing's targets move at the bounded target rate, so the palm lags them: a hand is planted
+            # (and the push starts) only once its palm is where it was sent (or the wait times out)
             done = int(1)
+            sh_z = 0.5 * (
+                _shoulder_point(body_q_in, joint_X_p, base, 0)[2] + _shoulder_point(body_q_in, joint_X_p, base, 1)[2]
+            )
             for i in range(2):
                 if rise_limb_mode[c, i] == LIMB_SWING:
-                    planted = _advance_swing(
-                        rise_limb_target, rise_limb_from, rise_limb_t, rise_limb_mode, c, i, speed, 0.5, dt
-                    )
-                    if planted == 0:
+                    tip = tip_l
+                    if i == 1:
+                        tip = tip_r
+                    dist = wp.length(rise_limb_target[c, i] - rise_limb_from[c, i])
+                    late = int(rise_tuck[c] > HK_PLACE_TIMEOUT)
+                    duration = wp.max(HK_SWING, dist / wp.max(2.5 * speed, 0.05))
+                    rise_limb_t[c, i] = wp.min(1.0, rise_limb_t[c, i] + dt / duration)
+                    off = wp.length(_horizontal(tip - rise_limb_target[c, i]))
+                    if rise_limb_t[c, i] >= 1.0 and (off < HK_PLACED or late == 1):
+                        rise_limb_mode[c, i] = LIMB_PLANTED
+                    else:
                         done = 0
             # start pose: knees drawn under the hips (hands-and-knees), trunk level, toes tucked; the hips
             # rise as the thighs swing under the body
             legs_joint = 1
+            if done == 0:
+                legs_joint = 2  # legs stay out behind while the hands are placed
             push_arms = 1
             z_table = 0.9 * thigh + 0.03
             goal = wp.vec3(P[0], P[1], z_table)
@@ -856,9 +914,16 @@ def _update_characters(
             if wp.length(lead) > 0.08:
                 rise_pelvis_cmd[c] = P + lead * (0.08 / wp.length(lead))
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
-            if done == 1 and P[2] > 0.8 * z_table and phase_time > 0.6:
+            # on hands and knees once the arms have pushed the chest up, not only the hips (the hips rise
+            # faster than the rate-limited arms straighten: measured, the tuck then started chest down)
+            chest_up = int(sh_z > HK_CHEST_UP * (upper_arm + reach) or rise_tuck[c] > HK_CHEST_TIMEOUT)
+            if done == 1 and P[2] > 0.8 * z_table and chest_up == 1 and rise_tuck[c] > 0.6:
                 rise_stage[c] = 2  # on hands and knees: tuck the feet under
                 rise_tuck[c] = 0.0
+                # the hands hold where the palms are (the push brings the shoulders over them and the palms
+                # slip: kept, the stage-2 goals were ~0.5 m ahead and the arms reached for them, head first)
+                rise_limb_target[c, 0] = _horizontal(tip_l)
+                rise_limb_target[c, 1] = _horizontal(tip_r)
         if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
             new_phase = SETTLING
 
@@ -1033,6 +1098,12 @@ def _update_characters(
         fwd = wp.quat_rotate(qD, wp.vec3(1.0, 0.0, 0.0))
         for i in range(2):
             sgn = 1.0 - 2.0 * float(i)
+            if legs_joint == 2:
+                k0 = HIP_L + 7 * i
+                desired[k0 + 0] = 0.1
+                desired[k0 + 3] = 0.3
+                desired[k0 + 4] = 0.4
+                continue
             if legs_joint == 1:
                 k0 = HIP_L + 7 * i
                 desired[k0 + 0] = 1.45
@@ -1072,7 +1143,19 @@ def _update_characters(
             else:
                 q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
                 chest_des = q_chest
-                shoulder = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand + 0.92 * (upper_arm + reach))
+                # the push straightens the arm along its present line from the palm (a shoulder goal straight
+                # above a palm that is behind the shoulder shoves the palm back: it slid 0.4 m, measured);
+                # the legs bring the body back over the hands
+                # the arms straighten as the knees come under the hips (pushed first, the body went up
+                # as a plank on its toes and the legs could no longer fold under it: measured)
+                q_hips = 0.5 * (joint_q_in[c * COORD_COUNT + 7 + HIP_L] + joint_q_in[c * COORD_COUNT + 7 + HIP_R])
+                ext = HK_ARM_EXT0 + (HK_ARM_EXT - HK_ARM_EXT0) * smoothstep((q_hips - 0.3) / 0.8)
+                shoulder = _push_shoulder(
+                    rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand),
+                    _shoulder_point(body_q_in, joint_X_p, base, i),
+                    ext * (upper_arm + reach),
+                    h,
+                )
                 if push_arms == 0 or mode != LIMB_PLANTED:
                     # the shoulder and chest where the commanded pelvis pose would carry them (the spine may bend)
                     dq = qD * wp.quat_inverse(qP)
@@ -1082,8 +1165,28 @@ def _update_characters(
                 if mode == LIMB_SWING:
                     target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
                 target = target + wp.vec3(0.0, 0.0, r_hand)
+                elbow_back = float(0.0)
+                if push_arms == 1:
+                    elbow_back = HK_ELBOW_BACK
+                    if mode == LIMB_SWING:
+                        # the palm hovers over the ground until it is over its goal (dragged on the ground,
+                        # friction stops it short)
+                        tip = tip_l
+                        if i == 1:
+                            tip = tip_r
+                        off = wp.length(_horizontal(tip - rise_limb_target[c, i]))
+                        target = target + wp.vec3(0.0, 0.0, HK_HOVER * wp.clamp(off / 0.15, 0.0, 1.0))
                 desired = _arm_ik(
-                    shoulder, target, chest_des, sgn, style[c, S_ELBOW_SWIVEL], upper_arm, reach, k0, desired
+                    shoulder,
+                    target,
+                    chest_des,
+                    sgn,
+                    style[c, S_ELBOW_SWIVEL],
+                    upper_arm,
+                    reach,
+                    k0,
+                    desired,
+                    elbow_back,
                 )
         # head up to look where it is going while the trunk is pitched
         desired[NECK_FLEX] = -0.7 * wp.sin(pitch)

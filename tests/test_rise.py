@@ -236,3 +236,33 @@ def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits
     assert landed_y < y0 - 0.2, "rolled toward the standing neighbour"
     assert (phases[[1, 3, 4]] == cr.RisePhase.STANDING).all()
     assert phases[2] == cr.RisePhase.RESTING, "blocked on both sides: still waiting"
+
+
+def test_the_push_up_ends_on_hands_and_knees_with_the_chest_up():
+    """Phase 0's push-up from prone ends on hands and knees: the arms straightened under the shoulders, so the
+    shoulders stand at least 0.6 of the arm's length (0.74 m shoulder to palm here) off the ground and the head
+    is clear of it, when the tuck starts. (Before the hands could reach their goal beside the shoulders, the
+    chest stayed on the floor: shoulders ~0.2 m, the head on the ground.)"""
+    from crowdrise.humanoid import BODY_NAMES
+
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=1, rise=True)
+    for k in range(3):
+        builder.add_character(position=(3.0 * k, 0.0), heading=0.7 * k, drop_height=0.05, lying="prone", seed=10 + k)
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    arm = model.character_limb_length.numpy()[:, 2:4].sum(axis=1)  # upper arm + forearm to the palm [m]
+    shoulders = [BODY_NAMES.index("upper_arm_l"), BODY_NAMES.index("upper_arm_r")]
+    head = BODY_NAMES.index("head")
+    at_tuck = {}
+    for _ in range(int(6.0 * model.physics_config.fps)):
+        sim.step_frame()
+        stage, phase = sim.state.rise.stage.numpy(), sim.phases()
+        q = sim.body_transforms()
+        for c in np.nonzero((stage == 2) & (phase == cr.RisePhase.ROLLING))[0]:
+            at_tuck.setdefault(int(c), (q[c, shoulders, 2].mean(), q[c, head, 2]))
+        if len(at_tuck) == 3:
+            break
+    assert sorted(at_tuck) == [0, 1, 2], "every prone body reaches the tuck"
+    for c, (shoulder_z, head_z) in at_tuck.items():
+        assert shoulder_z >= 0.6 * arm[c], f"character {c}: shoulders {shoulder_z:.2f} m up at the tuck"
+        assert head_z >= 0.3, f"character {c}: head {head_z:.2f} m up at the tuck"
