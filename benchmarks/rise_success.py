@@ -120,6 +120,20 @@ def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0)
     return builder.finalize(device=device), records
 
 
+def result_header(benchmark: str, device, model, seconds: float, seed: int, **first) -> dict:
+    """The keys every rise benchmark's JSON starts with (``first`` goes right after ``benchmark``)."""
+    return {
+        "benchmark": benchmark,
+        **first,
+        "device": device.name if device.is_cuda else f"cpu ({platform.processor() or platform.machine()})",
+        "date": time.strftime("%Y-%m-%d"),
+        "warp": wp.__version__,
+        "dt": model.dt,
+        "seconds": seconds,
+        "seed": seed,
+    }
+
+
 def print_phase_counts(sim: cr.CrowdSimulator):
     """Progress line: the simulated time and how many characters are in each phase."""
     counts = sim.phase_counts()
@@ -203,14 +217,7 @@ def main():
     bal = np.array([r["balanced_time"] for r in valid])
     slip = np.array([r["support_slip"] for r in valid])
     summary = {
-        "benchmark": "rise_success",
-        "start": args.start,
-        "device": device.name if device.is_cuda else f"cpu ({platform.processor() or platform.machine()})",
-        "date": time.strftime("%Y-%m-%d"),
-        "warp": wp.__version__,
-        "dt": model.dt,
-        "seconds": args.seconds,
-        "seed": args.seed,
+        **result_header("rise_success", device, model, args.seconds, args.seed, start=args.start),
         "trials": len(records),
         "valid_trials": len(valid),
         "success_rate": len(successes) / max(1, len(valid)),

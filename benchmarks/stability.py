@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 
 import numpy as np
 import warp as wp
-from rise_success import print_phase_counts  # the same progress line as the rise benchmark
+from rise_success import print_phase_counts, result_header  # the same progress line and JSON header
 
 import crowdrise as cr
 
@@ -96,13 +95,7 @@ def main():
     unstable = [r for r in records if r["unstable"]]
     workload_ok = all(r["started_rise"] for r in lying)
     summary = {
-        "benchmark": "stability",
-        "device": device.name if device.is_cuda else f"cpu ({platform.processor() or platform.machine()})",
-        "date": time.strftime("%Y-%m-%d"),
-        "warp": wp.__version__,
-        "dt": model.dt,
-        "seconds": args.seconds,
-        "seed": args.seed,
+        **result_header("stability", device, model, args.seconds, args.seed),
         "characters": n,
         "body_types": args.types,
         "unstable": len(unstable),
