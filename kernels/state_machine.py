@@ -147,8 +147,6 @@ HK_PLACED = wp.constant(0.1)  # palm within this of its target before the push [
 HK_PLACE_TIMEOUT = wp.constant(2.5)  # ... or this long after the swing began [s]
 HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of the arm from the palm (hips straight)
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
-HK_KEEP_SLANT = wp.constant(1.0)  # share of the arm's present horizontal slant the push keeps
-HK_FWD_SLANT = wp.constant(1.0)  # ... share of a forward slant (palm ahead of the shoulder) it removes
 HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
 SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
@@ -387,6 +385,23 @@ def _sole_centre(body_q: wp.array[wp.transform], base: int, forward: wp.vec3, an
 
 
 @wp.func
+def _swing_clock(
+    limb_target: wp.array2d[wp.vec3],
+    limb_from: wp.array2d[wp.vec3],
+    limb_t: wp.array2d[float],
+    c: int,
+    i: int,
+    speed: float,
+    min_duration: float,
+    dt: float,
+):
+    """Advances limb ``i``'s swing parameter (2.5 × the rise speed, at least ``min_duration`` s) to at most 1."""
+    dist = wp.length(limb_target[c, i] - limb_from[c, i])
+    duration = wp.max(min_duration, dist / wp.max(2.5 * speed, 0.05))
+    limb_t[c, i] = wp.min(1.0, limb_t[c, i] + dt / duration)
+
+
+@wp.func
 def _advance_swing(
     limb_target: wp.array2d[wp.vec3],
     limb_from: wp.array2d[wp.vec3],
@@ -398,11 +413,8 @@ def _advance_swing(
     min_duration: float,
     dt: float,
 ):
-    """Advances limb ``i``'s Bézier swing (2.5 × the rise speed, at least ``min_duration`` s); plants it at the
-    end. Returns 1 once planted."""
-    dist = wp.length(limb_target[c, i] - limb_from[c, i])
-    duration = wp.max(min_duration, dist / wp.max(2.5 * speed, 0.05))
-    limb_t[c, i] = wp.min(1.0, limb_t[c, i] + dt / duration)
+    """Advances limb ``i``'s Bézier swing (``_swing_clock``); plants it at the end. Returns 1 once planted."""
+    _swing_clock(limb_target, limb_from, limb_t, c, i, speed, min_duration, dt)
     if limb_t[c, i] >= 1.0:
         limb_mode[c, i] = LIMB_PLANTED
         return 1
@@ -429,12 +441,12 @@ def _push_shoulder(palm: wp.vec3, shoulder: wp.vec3, arm_len: float, heading: wp
     """Shoulder goal of a planted arm that pushes [m]: ``arm_len`` from the palm along the arm's present
     horizontal slant (a goal straight above a palm behind the shoulder shoves the palm back: it slid 0.4 m,
     measured); the legs bring the body over the hands."""
-    across = HK_KEEP_SLANT * _horizontal(shoulder - palm)
+    across = _horizontal(shoulder - palm)
     back = wp.dot(across, heading)
     if back < 0.0:
         # a palm ahead of its shoulder pushes the body back (measured: it drifted back ~0.5 m/s and the palms
         # ended 0.6 m ahead): that part of the slant is not kept, the shoulder is aimed over the palm
-        across = across - HK_FWD_SLANT * back * heading
+        across = across - back * heading
     across = _clamp_length(across, 0.8 * arm_len)
     return palm + across + wp.vec3(0.0, 0.0, wp.sqrt(arm_len * arm_len - wp.dot(across, across)))
 
@@ -892,10 +904,8 @@ def _update_characters(
                     tip = tip_l
                     if i == 1:
                         tip = tip_r
-                    dist = wp.length(rise_limb_target[c, i] - rise_limb_from[c, i])
                     late = int(rise_tuck[c] > HK_PLACE_TIMEOUT)
-                    duration = wp.max(HK_SWING, dist / wp.max(2.5 * speed, 0.05))
-                    rise_limb_t[c, i] = wp.min(1.0, rise_limb_t[c, i] + dt / duration)
+                    _swing_clock(rise_limb_target, rise_limb_from, rise_limb_t, c, i, speed, HK_SWING, dt)
                     off = wp.length(_horizontal(tip - rise_limb_target[c, i]))
                     if rise_limb_t[c, i] >= 1.0 and (off < HK_PLACED or late == 1):
                         rise_limb_mode[c, i] = LIMB_PLANTED
@@ -1143,24 +1153,23 @@ def _update_characters(
             else:
                 q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
                 chest_des = q_chest
-                # the push straightens the arm along its present line from the palm (a shoulder goal straight
-                # above a palm that is behind the shoulder shoves the palm back: it slid 0.4 m, measured);
-                # the legs bring the body back over the hands
-                # the arms straighten as the knees come under the hips (pushed first, the body went up
-                # as a plank on its toes and the legs could no longer fold under it: measured)
-                q_hips = 0.5 * (joint_q_in[c * COORD_COUNT + 7 + HIP_L] + joint_q_in[c * COORD_COUNT + 7 + HIP_R])
-                ext = HK_ARM_EXT0 + (HK_ARM_EXT - HK_ARM_EXT0) * smoothstep((q_hips - 0.3) / 0.8)
-                shoulder = _push_shoulder(
-                    rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand),
-                    _shoulder_point(body_q_in, joint_X_p, base, i),
-                    ext * (upper_arm + reach),
-                    h,
-                )
-                if push_arms == 0 or mode != LIMB_PLANTED:
+                shoulder = _shoulder_point(body_q_in, joint_X_p, base, i)
+                if push_arms == 1 and mode == LIMB_PLANTED:
+                    # the push straightens the arm along its present line from the palm (a shoulder goal straight
+                    # above a palm that is behind the shoulder shoves the palm back: it slid 0.4 m, measured);
+                    # the legs bring the body back over the hands
+                    # the arms straighten as the knees come under the hips (pushed first, the body went up
+                    # as a plank on its toes and the legs could no longer fold under it: measured)
+                    q_hips = 0.5 * (joint_q_in[c * COORD_COUNT + 7 + HIP_L] + joint_q_in[c * COORD_COUNT + 7 + HIP_R])
+                    ext = HK_ARM_EXT0 + (HK_ARM_EXT - HK_ARM_EXT0) * smoothstep((q_hips - 0.3) / 0.8)
+                    shoulder = _push_shoulder(
+                        rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand), shoulder, ext * (upper_arm + reach), h
+                    )
+                else:
                     # the shoulder and chest where the commanded pelvis pose would carry them (the spine may bend)
                     dq = qD * wp.quat_inverse(qP)
                     chest_des = dq * q_chest
-                    shoulder = cmd + wp.quat_rotate(dq, _shoulder_point(body_q_in, joint_X_p, base, i) - P)
+                    shoulder = cmd + wp.quat_rotate(dq, shoulder - P)
                 target = rise_limb_target[c, i]
                 if mode == LIMB_SWING:
                     target = bezier(rise_limb_from[c, i], target, style[c, S_SWING], smoothstep(rise_limb_t[c, i]))
