@@ -149,6 +149,24 @@ HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of th
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
+# The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
+# (so ~10x real time: each leg's swing takes ~0.15 s, a hop of the feet under the body).
+TUCK_TIME = wp.constant(7.0)  # step clock at which phase 1 takes over (feet planted where they are) [s]
+TUCK_HOP_RATE = wp.constant(8.9)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
+TUCK_T0 = wp.constant(0.8)  # step clock at which the right leg starts [s]
+TUCK_GAP = wp.constant(2.5)  # ... and the left leg, this much later [s]
+TUCK_SWING = wp.constant(0.8)  # knee up, then foot down, each this long [s]
+TUCK_KNEEL_HIP = wp.constant(1.45)  # kneeling leg: hip flexion [rad]
+TUCK_KNEEL_KNEE = wp.constant(1.75)  # ... knee [rad]
+TUCK_UP_HIP = wp.constant(2.1)  # knee up and folded: hip [rad]
+TUCK_UP_KNEE = wp.constant(2.5)  # ... knee [rad]
+TUCK_UP_ABDUCT = wp.constant(0.1)  # ... extra hip abduction (the knee passes outside the trunk) [rad]
+TUCK_DOWN_HIP = wp.constant(1.95)  # foot down under the body: hip [rad]
+TUCK_DOWN_KNEE = wp.constant(2.0)  # ... knee [rad]
+TUCK_DOWN_ANKLE = wp.constant(0.68)  # ... ankle dorsiflexion [rad] (past the 25 deg stop: it is reached early)
+TUCK_LUMBAR = wp.constant(0.7)  # rounded back [rad]
+TUCK_THORAX = wp.constant(0.6)
+TUCK_NECK = wp.constant(-0.3)
 SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
 
 
@@ -831,35 +849,44 @@ def _update_characters(
             desired[NECK_TWIST] = 0.6 * s
             desired[LUMBAR_FLEX] = 0.3
         elif rise_stage[c] == 2:
-            # Tuck (phase 0, end; experimental): from hands and knees the body sits back over its tucked toes,
-            # then lifts the knees and lowers the heels into a crouch with the hands still planted ahead. One
-            # blend coordinate u advances while the body is not moving fast.
-            u = rise_tuck[c]
+            # Tuck (phase 0, end): from hands and knees each leg in turn swings its foot forward under the body
+            # (right, then left: knee up and folded, then the foot down flat with the shin forward), the hands
+            # staying planted, the back rounded: a crouch over the feet, from which phase 2 rises. The step clock
+            # runs fast while the body is slow, so the feet hop in; it falls back to real time while the body
+            # moves. (Before, the body sat back onto its tucked toes and never got its heels down; stepping one
+            # knee at a time in real time reached a half kneel, hands down, but the second knee never lifted.)
+            tk = rise_tuck[c]
+            fast = float(0.0)
             if wp.length(com_vel) < 0.5:
-                u = wp.min(1.0, u + 1.0 * speed * dt)
-            rise_tuck[c] = u
-            u_sit = smoothstep(u / 0.6)  # hands-and-knees -> sitting back on the tucked toes
-            u_heel = smoothstep((u - 0.6) / 0.4)  # -> knees up, heels down: a crouch with the feet flat
-            # once on the feet, lean over them: the CoM's offset behind the soles bends the trunk forward
+                fast = TUCK_HOP_RATE * speed
+            tk = wp.min(TUCK_TIME, tk + (1.0 + fast) * dt)
+            rise_tuck[c] = tk
             h_now = heading_of(qP)
-            sole = _sole_centre(body_q_in, base, h_now, body_shape_offset[c, FOOT_L][0])
-            ex_t = wp.dot(com - sole, h_now)
-            lean_t = u_heel * wp.clamp(-3.0 * ex_t - 0.5 * wp.dot(com_vel, h_now), -0.2, 0.5)
+            left_down = float(0.0)
             for i in range(2):
                 k0 = HIP_L + 7 * i
-                desired[k0 + 0] = 1.45 + (2.1 - 1.45) * u_sit + (2.0 - 2.1) * u_heel + lean_t
-                desired[k0 + 1] = 0.15
-                desired[k0 + 3] = 1.75 + (2.45 - 1.75) * u_sit + (1.8 - 2.45) * u_heel
-                desired[k0 + 4] = 0.43 * u_heel
-            desired[LUMBAR_FLEX] = 0.35 + 0.5 * lean_t
-            desired[THORAX_FLEX] = 0.3 + 0.5 * lean_t
-            if u_heel > 0.5 and support < -0.03 and wp.length(com_vel) < 0.4:
+                t_leg = tk - TUCK_T0 - float(1 - i) * TUCK_GAP  # the right leg (i = 1) first
+                l_up = smoothstep(t_leg / TUCK_SWING)  # knee up and folded under
+                l_down = smoothstep((t_leg - TUCK_SWING) / TUCK_SWING)  # foot forward and down, flat
+                desired[k0 + 0] = (
+                    TUCK_KNEEL_HIP + (TUCK_UP_HIP - TUCK_KNEEL_HIP) * l_up + (TUCK_DOWN_HIP - TUCK_UP_HIP) * l_down
+                )
+                desired[k0 + 1] = 0.12 + TUCK_UP_ABDUCT * l_up - 0.05 * l_down
+                desired[k0 + 3] = (
+                    TUCK_KNEEL_KNEE + (TUCK_UP_KNEE - TUCK_KNEEL_KNEE) * l_up + (TUCK_DOWN_KNEE - TUCK_UP_KNEE) * l_down
+                )
+                desired[k0 + 4] = 0.4 - 0.1 * l_up + (TUCK_DOWN_ANKLE - 0.3) * l_down
+                if i == 0:
+                    left_down = l_down
+            desired[LUMBAR_FLEX] = TUCK_LUMBAR
+            desired[THORAX_FLEX] = TUCK_THORAX
+            if left_down > 0.5 and support < -0.03 and wp.length(com_vel) < 0.4:
                 # balanced over the feet alone: phase 2 (the hands are released)
                 new_phase = LIFTING
                 rise_heading[c] = h_now
                 for i in range(2):
                     rise_limb_mode[c, i] = LIMB_FREE
-            desired[NECK_FLEX] = -0.3
+            desired[NECK_FLEX] = TUCK_NECK
             # the arms keep the hands where they are planted (IK from the chest as it is)
             q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
             for i in range(2):
@@ -880,7 +907,7 @@ def _update_characters(
                 )
             if new_phase == LIFTING:
                 rise_stage[c] = 0
-            elif u >= 1.0:
+            elif tk >= TUCK_TIME:
                 new_phase = CRAWLING
                 rise_best[c] = 1.0e6
                 rise_stall[c] = 0.0
@@ -1250,7 +1277,7 @@ def _update_characters(
             + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
         )
         rear = 0.5 * (foot_l + foot_r)
-        if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3):
+        if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3 * TUCK_TIME):
             # on hands and knees (the feet take over once the toes carry the body); also while the hands are
             # still swinging into place, or the feet's chains would get the whole weight
             rear = knees
