@@ -156,6 +156,7 @@ TUCK_HOP_RATE = wp.constant(8.9)  # extra step-clock rate while the CoM is slowe
 TUCK_T0 = wp.constant(0.8)  # step clock at which the right leg starts [s]
 TUCK_GAP = wp.constant(2.5)  # ... and the left leg, this much later [s]
 TUCK_SWING = wp.constant(0.8)  # knee up, then foot down, each this long [s]
+TUCK_KNEES_BEAR = wp.constant(2.1)  # step clock until which the knees carry the legs' share of the weight [s]
 TUCK_KNEEL_HIP = wp.constant(1.45)  # kneeling leg: hip flexion [rad]
 TUCK_KNEEL_KNEE = wp.constant(1.75)  # ... knee [rad]
 TUCK_UP_HIP = wp.constant(2.1)  # knee up and folded: hip [rad]
@@ -861,7 +862,6 @@ def _update_characters(
                 fast = TUCK_HOP_RATE * speed
             tk = wp.min(TUCK_TIME, tk + (1.0 + fast) * dt)
             rise_tuck[c] = tk
-            h_now = heading_of(qP)
             left_down = float(0.0)
             for i in range(2):
                 k0 = HIP_L + 7 * i
@@ -883,7 +883,7 @@ def _update_characters(
             if left_down > 0.5 and support < -0.03 and wp.length(com_vel) < 0.4:
                 # balanced over the feet alone: phase 2 (the hands are released)
                 new_phase = LIFTING
-                rise_heading[c] = h_now
+                rise_heading[c] = heading_of(qP)
                 for i in range(2):
                     rise_limb_mode[c, i] = LIMB_FREE
             desired[NECK_FLEX] = TUCK_NECK
@@ -1277,9 +1277,9 @@ def _update_characters(
             + wp.transform_get_translation(body_q_in[base + SHIN_L + 3])
         )
         rear = 0.5 * (foot_l + foot_r)
-        if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < 0.3 * TUCK_TIME):
-            # on hands and knees (the feet take over once the toes carry the body); also while the hands are
-            # still swinging into place, or the feet's chains would get the whole weight
+        if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < TUCK_KNEES_BEAR):
+            # on hands and knees (in the tuck until the right foot comes down); also while the hands are still
+            # swinging into place, or the feet's chains would get the whole weight
             rear = knees
             knee_support = wp.vec2(1.0, 1.0)
         if n_planted > 0.0:
