@@ -277,6 +277,9 @@ class RiseMemory:
         self.lift_spine = wp.zeros(n, dtype=wp.vec2, device=dev)
         """Phase 2's start: (lumbar, thorax) flexion [rad] that unrounds as the body rises, shape
         (character_count,)."""
+        self.lift_bias = wp.zeros(n, dtype=wp.vec3, device=dev)
+        """Phase 2's integral balance terms, accumulated from the CoM's error over the feet: (pelvis goal anchor
+        x, y in the world [m], extra trunk lean [rad]), shape (character_count,)."""
         self.stood_timer = wp.zeros(n, dtype=float, device=dev)
         """Time the "stood up" criteria have held [s], shape (character_count,)."""
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)

@@ -154,7 +154,9 @@ HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s
 TUCK_TIME = wp.constant(7.0)  # step clock at which phase 1 takes over (feet planted where they are) [s]
 TUCK_HOP_RATE = wp.constant(8.9)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
 TUCK_T0 = wp.constant(0.8)  # step clock at which the right leg starts [s]
-TUCK_GAP = wp.constant(2.5)  # ... and the left leg, this much later [s]
+# ... and the left leg, this much later [s]: both together hop the feet in (in turn, 2.5 s apart, the body fell
+# sideways in half the prone trials while one foot swung: 7 of 32 reached phase 2 together, 3 in turn)
+TUCK_GAP = wp.constant(0.0)
 TUCK_SWING = wp.constant(0.8)  # knee up, then foot down, each this long [s]
 TUCK_KNEES_BEAR = wp.constant(2.1)  # step clock until which the knees carry the legs' share of the weight [s]
 TUCK_KNEEL_HIP = wp.constant(1.45)  # kneeling leg: hip flexion [rad]
@@ -165,9 +167,15 @@ TUCK_UP_ABDUCT = wp.constant(0.1)  # ... extra hip abduction (the knee passes ou
 TUCK_DOWN_HIP = wp.constant(1.95)  # foot down under the body: hip [rad]
 TUCK_DOWN_KNEE = wp.constant(2.0)  # ... knee [rad]
 TUCK_DOWN_ANKLE = wp.constant(0.68)  # ... ankle dorsiflexion [rad] (past the 25 deg stop: it is reached early)
+TUCK_ARM_EXT = wp.constant(0.97)  # arms straighten to this fraction of their reach as the feet come down [1]
 TUCK_LUMBAR = wp.constant(0.7)  # rounded back [rad]
 TUCK_THORAX = wp.constant(0.6)
 TUCK_NECK = wp.constant(-0.3)
+# Phase 2's CoM servo, integral terms:
+LIFT_KI = wp.constant(1.5)  # pelvis shift rate per metre of CoM error [1/s]
+LIFT_BIAS_MAX = wp.constant(0.06)  # ... at most this far [m]
+LIFT_KI_LEAN = wp.constant(3.0)  # extra trunk lean rate per metre of CoM error behind the soles [rad/(m s)]
+LIFT_LEAN_MAX = wp.constant(0.5)  # ... at most this much [rad]
 SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
 
 
@@ -606,6 +614,7 @@ def _update_characters(
     rise_tuck: wp.array[float],
     rise_lift_start: wp.array[wp.vec3],
     rise_lift_spine: wp.array[wp.vec2],
+    rise_lift_bias: wp.array[wp.vec3],
     # State out:
     time_out: wp.array[float],
     phase_out: wp.array[wp.int32],
@@ -850,8 +859,8 @@ def _update_characters(
             desired[NECK_TWIST] = 0.6 * s
             desired[LUMBAR_FLEX] = 0.3
         elif rise_stage[c] == 2:
-            # Tuck (phase 0, end): from hands and knees each leg in turn swings its foot forward under the body
-            # (right, then left: knee up and folded, then the foot down flat with the shin forward), the hands
+            # Tuck (phase 0, end): from hands and knees the legs swing their feet forward under the body (knee up
+            # and folded, then the foot down flat with the shin forward; both together, TUCK_GAP), the hands
             # staying planted, the back rounded: a crouch over the feet, from which phase 2 rises. The step clock
             # runs fast while the body is slow, so the feet hop in; it falls back to real time while the body
             # moves. (Before, the body sat back onto its tucked toes and never got its heels down; stepping one
@@ -887,12 +896,19 @@ def _update_characters(
                 for i in range(2):
                     rise_limb_mode[c, i] = LIMB_FREE
             desired[NECK_FLEX] = TUCK_NECK
-            # the arms keep the hands where they are planted (IK from the chest as it is)
+            # the arms keep the hands where they are planted (IK from the chest as it is); as the feet come down
+            # they straighten along their present line, which pushes the body back over the feet (without it,
+            # measured: half the hops ended curled up with the pelvis level and the feet on their toe tips behind)
             q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 target = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand)
                 shoulder = _shoulder_point(body_q_in, joint_X_p, base, i)
+                line = shoulder - target
+                arm_now = wp.length(line)
+                if arm_now > 1.0e-3:
+                    arm_goal = arm_now + (TUCK_ARM_EXT * (upper_arm + reach) - arm_now) * left_down
+                    shoulder = target + line * (wp.max(arm_goal, arm_now) / arm_now)
                 desired = _arm_ik(
                     shoulder,
                     target,
@@ -1074,6 +1090,7 @@ def _update_characters(
             rise_lift_start[c] = wp.vec3(rise_pitch_cmd[c], P[2], 0.0)  # trunk pitch [rad], pelvis height [m]
             q_spine = c * COORD_COUNT + 7
             rise_lift_spine[c] = wp.vec2(joint_q_in[q_spine + LUMBAR_FLEX], joint_q_in[q_spine + THORAX_FLEX])
+            rise_lift_bias[c] = wp.vec3(P[0], P[1], 0.0)
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
             _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
@@ -1085,15 +1102,28 @@ def _update_characters(
         if com_mapping == 0:
             com_ref = P  # fast mapping: the hip midpoint stands in for the CoM
         err = _horizontal(com_ref - feet)
+        err_fwd = wp.dot(err, h)
         cmd = rise_pelvis_cmd[c]
+        # integral terms: the PD-tracked legs sag, so a lead proportional to the error alone leaves a steady CoM
+        # error (measured: 6-10 cm behind the soles, and a sideways drift to 17 cm that nothing corrected)
+        # (the pelvis goal is anchored in the world, not on the pelvis: a goal that rides along with the pelvis
+        # follows it when it drifts, measured: 0.2-0.4 m sideways off the feet, hips and ankles at their limits)
+        bias = rise_lift_bias[c]
+        anchor = wp.vec3(bias[0], bias[1], 0.0) - LIFT_KI * dt * err
+        anchor = _horizontal(P) + _clamp_length(anchor - _horizontal(P), LIFT_BIAS_MAX)
+        bias_lean = wp.clamp(bias[2] - LIFT_KI_LEAN * dt * err_fwd, -0.2, LIFT_LEAN_MAX)
+        rise_lift_bias[c] = wp.vec3(anchor[0], anchor[1], bias_lean)
         # primary: shift the pelvis against the CoM error (the pelvis carries most of the mass)
         shift = -0.8 * err - 0.2 * _horizontal(com_vel)
         shift = _clamp_length(shift, 0.04)  # the legs can move the pelvis only so far; lean does the rest
-        target_xy = _horizontal(P) + shift
+        target_xy = anchor + shift
         z0 = rise_lift_start[c][1]
         z_top = stand_h  # the legs end straight, as the standing pose has them (no snap when it takes over)
         z = cmd[2]
-        if support < -0.01 and wp.length(err) < 0.09:
+        # a CoM behind the soles but inside the feet may rise too: in a deep squat the ankles are at their stop,
+        # so the pelvis can only come forward by rising (the knee stays put, the thigh swings up)
+        behind = int(err_fwd < 0.0 and wp.abs(wp.dot(err, wp.cross(wp.vec3(0.0, 0.0, 1.0), h))) < 0.05)
+        if support < -0.01 and (wp.length(err) < 0.09 or (behind == 1 and support < -0.025)):
             # ease into the top so the body arrives at rest over the feet
             z = wp.min(z_top, z + 0.5 * speed * wp.clamp((z_top - z) / 0.15, 0.2, 1.0) * dt)
         z = wp.min(z, P[2] + 0.06)  # do not run away from the body
@@ -1101,7 +1131,8 @@ def _update_characters(
         rise_pelvis_cmd[c] = cmd
         s_up = wp.clamp((z - z0) / wp.max(z_top - z0, 0.05), 0.0, 1.0)
         # trunk: from its start lean to upright; leaning further forward brings a CoM that is behind forward
-        lean = rise_lift_start[c][0] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * wp.dot(err, h), -0.2, 0.3)
+        lean = rise_lift_start[c][0] * (1.0 - smoothstep(s_up)) + wp.clamp(-2.0 * err_fwd, -0.2, 0.3)
+        lean = lean + bias_lean * (1.0 - smoothstep(s_up))  # straight legs stand upright over the feet
         rise_pitch_cmd[c] = wp.clamp(lean, -0.1, 1.4)
         # a back rounded at the start (phase 1 reaches down to the hands) unrounds as the body rises
         unround = 1.0 - smoothstep(s_up)
@@ -1478,6 +1509,7 @@ def update_characters(model, state_in, state_out, control):
             rise.tuck,
             rise.lift_start,
             rise.lift_spine,
+            rise.lift_bias,
         ],
         outputs=[
             state_out.time,

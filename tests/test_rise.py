@@ -39,6 +39,23 @@ FOLD = {
     "shoulder_flex_l": 1.3,
     "shoulder_flex_r": 1.3,
 }
+# deep squats with the CoM behind the soles and the ankles at their 25 deg stop (a hop's crouch is like them):
+# the pelvis can come forward only by rising, and a rounded back drifts sideways unless the CoM servo integrates
+DEEP = {
+    "hip_flex_l": 1.8,
+    "hip_flex_r": 1.8,
+    "knee_l": 2.2,
+    "knee_r": 2.2,
+    "hip_abduct_l": 0.2,
+    "hip_abduct_r": 0.2,
+    "ankle_flex_l": 0.436,
+    "ankle_flex_r": 0.436,
+    "lumbar_flex": 0.35,
+    "thorax_flex": 0.3,
+    "shoulder_flex_l": 1.2,
+    "shoulder_flex_r": 1.2,
+}
+DEEP_ROUND = DEEP | {"knee_l": 1.9, "knee_r": 1.9, "lumbar_flex": 0.6, "thorax_flex": 0.52}
 SECONDS = 8.0
 PUSHED = len(SIZES)
 FOLDED = PUSHED + 1
@@ -47,6 +64,7 @@ ROLL_PUSHED = FOLDED + 2  # lying prone, shoved while it works its way up (phase
 ON_BACK = FOLDED + 3  # lying supine, then on its side: phase 0 rolls them onto their front
 ON_SIDE = FOLDED + 4
 STRONG = FOLDED + 5  # lying supine at 3x nominal strength: lands on its front from the roll at full torque
+DEEP_SQUATS = (FOLDED + 6, FOLDED + 7)
 CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
@@ -75,6 +93,8 @@ def rise():
     builder.add_character(_morph(1.15), position=(3.0 * ON_SIDE, 0.0), drop_height=0.05, lying="side", seed=12)
     strong = cr.Morphology(strength=3.0)
     builder.add_character(strong, position=(3.0 * STRONG, 0.0), drop_height=0.05, lying="supine", seed=10)
+    for c, pose in zip(DEEP_SQUATS, (DEEP, DEEP_ROUND), strict=True):
+        builder.add_character(position=(3.0 * c, 0.0), pose=pose, start_phase="lifting")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
     phases, pelvis, stages = [], [], []
@@ -99,6 +119,16 @@ def test_crouched_characters_of_three_sizes_stand_up_and_stay_standing(rise):
     assert (m["attempts"][: len(SIZES)] == 0).all()
     assert (m["time_quarantined"] < 0).all()
     assert (m["peak_torque_ratio"] <= 1.0 + 1e-5).all(), "torques stay inside each character's strength"
+
+
+@pytest.mark.parametrize("character", DEEP_SQUATS, ids=["deep", "deep-rounded"])
+def test_deep_squat_with_the_com_behind_the_soles_stands_up(rise, character):
+    model, sim, phases, pelvis = rise
+    fps = int(model.physics_config.fps)
+    last = slice(len(phases) - 2 * fps, None)
+    assert (phases[last, character] == cr.RisePhase.STANDING).all(), cr.RisePhase(phases[-1, character]).name
+    assert (pelvis[last, character] >= 0.9 * model.character_stand_pelvis_height.numpy()[character]).all()
+    assert sim.metrics()["attempts"][character] == 0
 
 
 def test_pushed_mid_rise_falls_settles_and_tries_again(rise):
