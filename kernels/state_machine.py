@@ -150,26 +150,27 @@ HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
-# (so ~10x real time: each leg's swing takes ~0.15 s, a hop of the feet under the body).
+# (so ~9x real time: each leg's swing takes ~0.2 s, a hop of the feet under the body). The schedule's constants
+# come from a cross-entropy search on the CPU (random prone bodies, scored on standing up; benchmarks/README).
 TUCK_TIME = wp.constant(7.0)  # step clock at which phase 1 takes over (feet planted where they are) [s]
-TUCK_HOP_RATE = wp.constant(8.9)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
-TUCK_T0 = wp.constant(0.8)  # step clock at which the right leg starts [s]
-# ... and the left leg, this much later [s]: both together hop the feet in (in turn, 2.5 s apart, the body fell
-# sideways in half the prone trials while one foot swung: 7 of 32 reached phase 2 together, 3 in turn)
-TUCK_GAP = wp.constant(0.0)
-TUCK_SWING = wp.constant(0.8)  # knee up, then foot down, each this long [s]
-TUCK_KNEES_BEAR = wp.constant(2.1)  # step clock until which the knees carry the legs' share of the weight [s]
-TUCK_KNEEL_HIP = wp.constant(1.45)  # kneeling leg: hip flexion [rad]
-TUCK_KNEEL_KNEE = wp.constant(1.75)  # ... knee [rad]
-TUCK_UP_HIP = wp.constant(2.1)  # knee up and folded: hip [rad]
-TUCK_UP_KNEE = wp.constant(2.5)  # ... knee [rad]
-TUCK_UP_ABDUCT = wp.constant(0.1)  # ... extra hip abduction (the knee passes outside the trunk) [rad]
-TUCK_DOWN_HIP = wp.constant(1.95)  # foot down under the body: hip [rad]
-TUCK_DOWN_KNEE = wp.constant(2.0)  # ... knee [rad]
-TUCK_DOWN_ANKLE = wp.constant(0.68)  # ... ankle dorsiflexion [rad] (past the 25 deg stop: it is reached early)
-TUCK_ARM_EXT = wp.constant(0.97)  # arms straighten to this fraction of their reach as the feet come down [1]
-TUCK_LUMBAR = wp.constant(0.7)  # rounded back [rad]
-TUCK_THORAX = wp.constant(0.6)
+TUCK_HOP_RATE = wp.constant(7.899)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
+TUCK_T0 = wp.constant(0.398)  # step clock at which the right leg starts [s]
+# ... and the left leg, this much later [s]: (nearly) together the legs hop the feet in (in turn, 2.5 s apart, the
+# body fell sideways in half the prone trials while one foot swung: 7 of 32 reached phase 2 together, 3 in turn)
+TUCK_GAP = wp.constant(0.04)
+TUCK_SWING = wp.constant(0.975)  # knee up, then foot down, each this long [s]
+TUCK_KNEES_BEAR = wp.constant(1.6)  # step clock until which the knees carry the legs' share of the weight [s]
+TUCK_KNEEL_HIP = wp.constant(1.435)  # kneeling leg: hip flexion [rad]
+TUCK_KNEEL_KNEE = wp.constant(1.836)  # ... knee [rad]
+TUCK_UP_HIP = wp.constant(2.109)  # knee up and folded: hip [rad]
+TUCK_UP_KNEE = wp.constant(2.514)  # ... knee [rad]
+TUCK_UP_ABDUCT = wp.constant(0.13)  # ... extra hip abduction (the knee passes outside the trunk) [rad]
+TUCK_DOWN_HIP = wp.constant(1.975)  # foot down under the body: hip [rad]
+TUCK_DOWN_KNEE = wp.constant(1.958)  # ... knee [rad]
+TUCK_DOWN_ANKLE = wp.constant(0.695)  # ... ankle dorsiflexion [rad] (past the 25 deg stop: it is reached early)
+TUCK_ARM_EXT = wp.constant(0.944)  # arms straighten to this fraction of their reach as the feet come down [1]
+TUCK_LUMBAR = wp.constant(0.63)  # rounded back [rad]
+TUCK_THORAX = wp.constant(0.634)
 TUCK_NECK = wp.constant(-0.3)
 # Phase 2's CoM servo, integral terms:
 LIFT_KI = wp.constant(1.5)  # pelvis shift rate per metre of CoM error [1/s]
