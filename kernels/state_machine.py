@@ -152,7 +152,10 @@ HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
 # (so ~9x real time: each leg's swing takes ~0.2 s, a hop of the feet under the body). The schedule's constants
 # come from a cross-entropy search on the CPU (random prone bodies, scored on standing up; benchmarks/README).
-TUCK_TIME = wp.constant(7.0)  # step clock at which phase 1 takes over (feet planted where they are) [s]
+# step clock at which phase 1 takes over (feet planted where they are) [s]; the clock runs fast while the body is
+# slow, so 7 gave a tuck that ended curled up on its toes only ~0.5 s to rock back over its feet (13 of 32 prone
+# bodies then went to phase 1 and collapsed; with 20, 5 of 32, and 25 of 96 stood against 19 of 96)
+TUCK_TIME = wp.constant(20.0)
 TUCK_HOP_RATE = wp.constant(7.899)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
 TUCK_T0 = wp.constant(0.398)  # step clock at which the right leg starts [s]
 # ... and the left leg, this much later [s]: (nearly) together the legs hop the feet in (in turn, 2.5 s apart, the
