@@ -150,11 +150,13 @@ HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
-# (so ~9x real time: each leg's swing takes ~0.2 s, a hop of the feet under the body). The schedule's constants
-# come from a cross-entropy search on the CPU (random prone bodies, scored on standing up; benchmarks/README).
-# step clock at which phase 1 takes over (feet planted where they are) [s]; the clock runs fast while the body is
-# slow, so 7 gave a tuck that ended curled up on its toes only ~0.5 s to rock back over its feet (13 of 32 prone
-# bodies then went to phase 1 and collapsed; with 20, 5 of 32, and 25 of 96 stood against 19 of 96)
+# (so ~9x real time: knee up and foot down take ~0.1 s each, a hop of the feet under the body). The schedule's
+# constants come from a cross-entropy search on the CPU (random prone bodies, scored on standing up;
+# benchmarks/README).
+#
+# Step clock at which phase 1 takes over (feet planted where they are) [s]. At 7, a tuck that ended curled up on
+# its toes had only ~0.5 s of real time to rock back over its feet (13 of 32 prone bodies then went to phase 1 and
+# collapsed); at 20, 5 of 32 did, and 25 of 96 stood against 19 of 96.
 TUCK_TIME = wp.constant(20.0)
 TUCK_HOP_RATE = wp.constant(7.899)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
 TUCK_T0 = wp.constant(0.398)  # step clock at which the right leg starts [s]
@@ -1313,7 +1315,7 @@ def _update_characters(
         )
         rear = 0.5 * (foot_l + foot_r)
         if new_phase == ROLLING and (rise_stage[c] == 1 or rise_tuck[c] < TUCK_KNEES_BEAR):
-            # on hands and knees (in the tuck until the right foot comes down); also while the hands are still
+            # on hands and knees (in the tuck until the feet are on their way down); also while the hands are still
             # swinging into place, or the feet's chains would get the whole weight
             rear = knees
             knee_support = wp.vec2(1.0, 1.0)
