@@ -280,6 +280,8 @@ class RiseMemory:
         self.lift_bias = wp.zeros(n, dtype=wp.vec3, device=dev)
         """Phase 2's integral balance terms, accumulated from the CoM's error over the feet: (pelvis goal anchor
         x, y in the world [m], extra trunk lean [rad]), shape (character_count,)."""
+        self.foot_heading = wp.zeros((n, 2), dtype=wp.vec3, device=dev)
+        """Horizontal toe direction of each planted foot (left, right), shape (character_count, 2)."""
         self.stood_timer = wp.zeros(n, dtype=float, device=dev)
         """Time the "stood up" criteria have held [s], shape (character_count,)."""
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)

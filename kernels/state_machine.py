@@ -133,6 +133,7 @@ ROLL_FLIP_MAX = wp.constant(0.5)  # side-axis tilt up to which the lower side ma
 # costs a resting body at most that much delay, and on the other ticks no thread of the launch scans.
 ROLL_CHECK_TICKS = wp.constant(30)
 CRAWL_TIMEOUT = wp.constant(14.0)
+CRAWL_ANKLE_MAX = wp.constant(0.436)  # phase 1's ankle dorsiflexion target at most [rad] (25 deg)
 LIFT_TIMEOUT = wp.constant(6.0)
 STOOD_HOLD = wp.constant(2.0)
 RISE_KNOCK_SPEED = wp.constant(2.0)  # CoM speed that ends phase 0 or 1 as a fall [m/s] (rising peaks at ~1.5)
@@ -147,7 +148,7 @@ HK_PLACED = wp.constant(0.1)  # palm within this of its target before the push [
 HK_PLACE_TIMEOUT = wp.constant(2.5)  # ... or this long after the swing began [s]
 HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of the arm from the palm (hips straight)
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
-HK_CHEST_UP = wp.constant(0.75)  # stage 1 ends with the shoulders this fraction of the arm up
+HK_CHEST_UP = wp.constant(0.88)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
 # (so ~9x real time: knee up and foot down take ~0.1 s each, a hop of the feet under the body). The schedule's
@@ -182,6 +183,7 @@ LIFT_KI = wp.constant(1.5)  # pelvis shift rate per metre of CoM error [1/s]
 LIFT_BIAS_MAX = wp.constant(0.06)  # ... at most this far [m]
 LIFT_KI_LEAN = wp.constant(3.0)  # extra trunk lean rate per metre of CoM error behind the soles [rad/(m s)]
 LIFT_LEAN_MAX = wp.constant(0.5)  # ... at most this much [rad]
+YAW_LEAD = wp.constant(0.15)  # the commanded trunk's yaw leads the pelvis's by at most this [rad]
 SUPPORT_DAMP_MAX = wp.constant(9.81)  # cap of the weight support's CoM damping [m/s^2] (1 g)
 
 
@@ -314,6 +316,21 @@ def _support_torques(
         sub_m[par] = sub_m[par] + sub_m[b]
         for k in range(3):
             sub_mc[par, k] = sub_mc[par, k] + sub_mc[b, k]
+    # A foot on the ground is a strip only a few centimetres wide: it can push the CoM up, but an ankle torque that
+    # holds the CoM sideways off it rolls the foot onto its edge (measured: the weight's moment about a foot
+    # 0.18 m from the CoM asked the ankle for ~60 N m, and the feet rolled in phase 2). So each foot-bearing leg
+    # pushes along its own line to the CoM across the stance (no inversion torque at the ankle); with the weight
+    # split by where the CoM lies between the feet, the two legs' sideways pushes cancel.
+    a_l = wp.transform_get_translation(body_q[base + FOOT_L])
+    a_r = wp.transform_get_translation(body_q[base + FOOT_R])
+    across = _horizontal(a_r - a_l)
+    n_across = wp.length(across)
+    tilt_l = wp.vec3(0.0)
+    tilt_r = wp.vec3(0.0)
+    if n_across > 0.05:
+        u = across / n_across
+        tilt_l = u * (wp.dot(com - a_l, u) / wp.max(com[2] - a_l[2], 0.2))
+        tilt_r = u * (wp.dot(com - a_r, u) / wp.max(com[2] - a_r[2], 0.2))
     tau = vec31()
     for b in range(1, BODY_COUNT):
         par = BODY_PARENT[b]
@@ -345,7 +362,13 @@ def _support_torques(
             x = com
             if limb == 0 or limb == 1 or b == ABDOMEN or b == CHEST:
                 x = wp.transform_point(body_q[base + CHEST], body_com[base + CHEST])
-            moment = moment - wp.cross(x - pivot, share * force)
+            f = share * force
+            if limb >= 2 and knee_support[limb - 2] == 0.0:
+                if limb == 2:
+                    f = f + share * force[2] * tilt_l
+                else:
+                    f = f + share * force[2] * tilt_r
+            moment = moment - wp.cross(x - pivot, f)
         # world axes of the joint's Euler sequence R = R_a0(q0) R_a1(q1) R_a2(q2)
         qd0 = c * QD_COUNT + 6 + BODY_DOF_START[b]
         q0 = c * COORD_COUNT + 7 + BODY_DOF_START[b]
@@ -555,11 +578,15 @@ def _plant_feet(
     c: int,
     limb_target: wp.array2d[wp.vec3],
     limb_mode: wp.array2d[wp.int32],
+    foot_heading: wp.array2d[wp.vec3],
 ):
-    """Plants both feet where they are: the ankles become the legs' support anchors."""
+    """Plants both feet where they are: the ankles become the legs' support anchors, and each foot's toe
+    direction is the one its ankle holds it flat along."""
     for i in range(2):
-        limb_target[c, 2 + i] = wp.transform_get_translation(body_q[base + FOOT_L + 3 * i])
+        X = body_q[base + FOOT_L + 3 * i]
+        limb_target[c, 2 + i] = wp.transform_get_translation(X)
         limb_mode[c, 2 + i] = LIMB_PLANTED
+        foot_heading[c, i] = heading_of(wp.transform_get_rotation(X))
 
 
 @wp.kernel
@@ -621,6 +648,7 @@ def _update_characters(
     rise_lift_start: wp.array[wp.vec3],
     rise_lift_spine: wp.array[wp.vec2],
     rise_lift_bias: wp.array[wp.vec3],
+    rise_foot_heading: wp.array2d[wp.vec3],
     # State out:
     time_out: wp.array[float],
     phase_out: wp.array[wp.int32],
@@ -815,7 +843,7 @@ def _update_characters(
                 rise_limb_target[c, i] = goal
                 rise_limb_t[c, i] = 0.0
                 rise_limb_mode[c, i] = LIMB_SWING
-            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode, rise_foot_heading)
             rise_tuck[c] = 0.0  # stage 1's clock
         if rise_stage[c] == 0:
             # Supine or on the side: roll over the front (paper phase 0), led by the upper side's arm and leg.
@@ -936,7 +964,7 @@ def _update_characters(
                 rise_stage[c] = 0
                 rise_pelvis_cmd[c] = P
                 rise_pitch_cmd[c] = pelvis_pitch
-                _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
+                _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode, rise_foot_heading)
             elif phase_time > ROLL_TIMEOUT + 6.0 or P[2] < ankle_h + 0.04 or on_side == 1:
                 new_phase = SETTLING
         else:
@@ -1000,7 +1028,7 @@ def _update_characters(
             rise_limb_target[c, 1] = _horizontal(tip_r)
             rise_limb_mode[c, 0] = LIMB_PLANTED
             rise_limb_mode[c, 1] = LIMB_PLANTED
-            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode, rise_foot_heading)
         feet = 0.5 * (rise_limb_target[c, 2] + rise_limb_target[c, 3]) + h * (0.25 * character_limb_length[c, L_FOOT])
         # -- low-dimensional model (eq. 1, phase 1): limbs within [min, max] (primary), point mass over the
         #    feet support region (secondary). Fixed iterations; primary constraints projected last.
@@ -1073,8 +1101,11 @@ def _update_characters(
             rise_best[c] = 1.0e6
         if swinging >= 0:
             _advance_swing(rise_limb_target, rise_limb_from, rise_limb_t, rise_limb_mode, c, swinging, speed, 0.35, dt)
-        # -- CoM over the feet support region: phase 2
-        if support < -0.04 and wp.length(com_vel) < 0.3:
+        # -- CoM over the feet support region: phase 2 (4 cm inside while a palm is down and may carry weight; with
+        #    both palms off the ground, anywhere inside: nothing else holds the body, and phase 1's low pelvis goal
+        #    folded a body spawned reaching for the ground, its CoM just inside its toes, over onto its back)
+        palms_down = int(all_count > count)
+        if (support < -0.04 or (palms_down == 0 and support < 0.0)) and wp.length(com_vel) < 0.3:
             new_phase = LIFTING
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
@@ -1099,7 +1130,7 @@ def _update_characters(
             rise_lift_bias[c] = wp.vec3(P[0], P[1], 0.0)
             rise_limb_mode[c, 0] = LIMB_FREE
             rise_limb_mode[c, 1] = LIMB_FREE
-            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode)
+            _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode, rise_foot_heading)
         # Phase 2 (eq. 1): the point mass rises vertically toward full leg extension (secondary) while its
         # horizontal position is servoed so the CoM stays over the feet support region (primary). The legs
         # follow by IK from the commanded pelvis; the trunk straightens as the hips rise.
@@ -1168,7 +1199,14 @@ def _update_characters(
         # -- map the model onto the body (§5): pelvis pose from the model, two-link IK for every limb.
         pitch = rise_pitch_cmd[c]
         cmd = rise_pelvis_cmd[c]
-        qD = trunk_rotation(h, pitch)
+        # the commanded trunk faces the pelvis's own heading, turned toward the rise heading by at most YAW_LEAD:
+        # the joint targets are relative to the pelvis as it is, so a pelvis yawed off the rise heading would move
+        # every commanded point about it (measured in phase 2: 15-30 deg of yaw, and the pelvis drifted sideways
+        # off the feet with its goal 9 cm the other way)
+        h_p = heading_of(qP)
+        yaw = wp.clamp(wp.atan2(wp.cross(h_p, h)[2], wp.dot(h_p, h)), -YAW_LEAD, YAW_LEAD)
+        h_cmd = wp.quat_rotate(wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw), h_p)
+        qD = trunk_rotation(h_cmd, pitch)
         fwd = wp.quat_rotate(qD, wp.vec3(1.0, 0.0, 0.0))
         for i in range(2):
             sgn = 1.0 - 2.0 * float(i)
@@ -1200,7 +1238,18 @@ def _update_characters(
             shin_q = qD
             for k in range(4):
                 shin_q = shin_q * wp.quat_from_axis_angle(joint_axis[qd_hip + k], desired[k0 + k])
-            a0, a1, a2 = ankle_angles(shin_q, flat_foot(h), sgn)
+            # flat along the toe direction the foot was planted with (turned to the rise heading instead, a foot
+            # planted toes-out twists on the ground and turns the body: measured, 15-30 deg of yaw in phase 2,
+            # the pelvis then drifting sideways off the feet)
+            toes = rise_foot_heading[c, i]
+            if wp.length(toes) < 0.5:
+                toes = h
+            a0, a1, a2 = ankle_angles(shin_q, flat_foot(toes), sgn)
+            if new_phase == CRAWLING:
+                # phase 1 keeps the shins back: its low pelvis goal over the feet, tracked with the ankles' full
+                # 40 deg, carried the knees and the CoM forward past the feet of a body folded over them (it fell
+                # on its face, measured); at 25 deg the stop holds the shins and the body settles back over its feet
+                a0 = wp.min(a0, CRAWL_ANKLE_MAX)
             desired[k0 + 4] = a0
             desired[k0 + 5] = a1
             desired[k0 + 6] = a2
@@ -1516,6 +1565,7 @@ def update_characters(model, state_in, state_out, control):
             rise.lift_start,
             rise.lift_spine,
             rise.lift_bias,
+            rise.foot_heading,
         ],
         outputs=[
             state_out.time,

@@ -55,6 +55,9 @@ DEEP = {
     "shoulder_flex_l": 1.2,
     "shoulder_flex_r": 1.2,
 }
+# folded further forward, its CoM ahead of its toes: in phase 1 when pushed (the FOLD body's CoM is just inside its
+# toes and, with both palms in the air, it goes straight on to phase 2)
+REACH = FOLD | {"knee_l": 0.8, "knee_r": 0.8}
 DEEP_ROUND = DEEP | {"knee_l": 1.9, "knee_r": 1.9, "lumbar_flex": 0.6, "thorax_flex": 0.52}
 SECONDS = 8.0
 PUSHED = len(SIZES)
@@ -85,7 +88,7 @@ def rise():
     # folded forward, hands reaching down: phase 1 hands over to phase 2 once the CoM is over the feet
     builder.add_character(_morph(1.15), position=(3.0 * FOLDED, 0.0), pose=FOLD, start_phase="crawling")
     # a push in every rise phase: each one is knocked over, settles and starts a new attempt
-    builder.add_character(position=(3.0 * CRAWL_PUSHED, 0.0), pose=FOLD, start_phase="crawling")
+    builder.add_character(position=(3.0 * CRAWL_PUSHED, 0.0), pose=REACH, start_phase="crawling")
     builder.add_push(time=CRAWL_PUSH_TIME, force=(0.0, 1500.0, 0.0), duration=0.2, character=CRAWL_PUSHED)
     builder.add_character(position=(3.0 * ROLL_PUSHED, 0.0), drop_height=0.05, lying="prone", seed=10)
     builder.add_push(time=ROLL_PUSH_TIME, force=(0.0, 2000.0, 0.0), duration=0.25, character=ROLL_PUSHED)

@@ -211,7 +211,9 @@ def test_gravity_compensation_is_the_gradient_of_potential_energy():
     """Jacobian-transpose gravity compensation of limbs the body carries equals ∂V/∂q of their potential
     energy V = Σ m g z (finite differences through newton's FK), for every DoF of the arms, neck and spine in
     a bent pose: axes, signs and subtree sums are right. With the feet as the support, a vertical virtual
-    force F at a point x gives each leg joint τ = −a·((x − p) × F) (virtual work with the foot fixed)."""
+    force F at a point x gives each leg joint τ = −a·((x − p) × F_i) (virtual work with the foot fixed), where
+    F_i is the leg's half of F turned along the leg's line to x across the stance: no ankle inversion torque
+    (a foot cannot hold one without rolling onto its edge), and the two legs' sideways parts cancel."""
     from crowdrise.humanoid import DOF_NAMES
 
     builder = cr.CrowdBuilder()
@@ -233,7 +235,7 @@ def test_gravity_compensation_is_the_gradient_of_potential_energy():
 
     newton.eval_fk(phys, wp.array(q0, dtype=float), phys.joint_qd, state)
     out = wp.zeros(31, dtype=float)
-    x = wp.vec3(0.05, 0.02, 0.9)
+    x = wp.vec3(0.05, 0.0, 0.9)  # midway between the feet across the stance, as the equal weights below have it
     F = wp.vec3(0.0, 0.0, 700.0)
     wp.launch(
         _support_kernel,
@@ -265,21 +267,33 @@ def test_gravity_compensation_is_the_gradient_of_potential_energy():
     # the support chains: virtual work of F at x when joint k turns with the foot fixed (pelvis side moves)
     newton.eval_fk(phys, wp.array(q0, dtype=float), phys.joint_qd, state)
     X = state.body_q.numpy().copy()  # (a CPU array's numpy() is a view: the next FK would overwrite it)
+    x_np = np.array([x[0], x[1], x[2]])
+    across = X[13, :3] - X[10, :3]
+    across[2] = 0.0
+    u = across / np.linalg.norm(across)
+    leg_force = {
+        foot: 0.5 * (np.array([F[0], F[1], F[2]]) + F[2] * u * np.dot(x_np - X[foot, :3], u) / (x_np[2] - X[foot, 2]))
+        for foot in (10, 13)
+    }
+    assert np.allclose(leg_force[10] + leg_force[13], [F[0], F[1], F[2]], atol=1e-3 * F[2])  # x between the feet
+    for name in ("ankle_invert_l", "ankle_invert_r"):
+        assert abs(tau[DOF_NAMES.index(name)]) < 0.5, name
     for k, name in enumerate(DOF_NAMES):
         if not name.startswith(("hip", "knee", "ankle")):
             continue
-        # turn joint k by eps with the pelvis fixed (FK), then hold the foot instead: the trunk side, and x
-        # with it, moves by the inverse of the foot's motion; τ is F's virtual work per radian (half of F
-        # per foot)
+        # turn joint k by ±eps with the pelvis fixed (FK), then hold the foot instead: the trunk side, and x
+        # with it, moves by the inverse of the foot's motion; τ is the leg's force's virtual work per radian
+        # (central differences: a one-sided step's O(eps) error, ~0.2 N m here, would hide a zero torque)
         foot = 10 if name.endswith("_l") else 13
-        qp = q0.copy()
-        qp[7 + k] += eps
-        newton.eval_fk(phys, wp.array(qp, dtype=float), phys.joint_qd, state)
-        Xp = state.body_q.numpy()
-        Rf0, Rf1 = quat_matrix(X[foot, 3:]), quat_matrix(Xp[foot, 3:])
-        x_np = np.array([x[0], x[1], x[2]])
-        x_new = Rf0 @ Rf1.T @ (x_np - Xp[foot, :3]) + X[foot, :3]
-        work = 0.5 * np.dot(np.array([F[0], F[1], F[2]]), x_new - x_np) / eps
+        moved = []
+        for step in (eps, -eps):
+            qp = q0.copy()
+            qp[7 + k] += step
+            newton.eval_fk(phys, wp.array(qp, dtype=float), phys.joint_qd, state)
+            Xp = state.body_q.numpy()
+            Rf0, Rf1 = quat_matrix(X[foot, 3:]), quat_matrix(Xp[foot, 3:])
+            moved.append(Rf0 @ Rf1.T @ (x_np - Xp[foot, :3]) + X[foot, :3])
+        work = np.dot(leg_force[foot], moved[0] - moved[1]) / (2 * eps)
         assert tau[k] == pytest.approx(work, abs=0.02 * max(1.0, abs(work))), name
 
 
