@@ -145,6 +145,7 @@ HK_HAND_BACK = wp.constant(0.15)  # ... and behind it [m]
 HK_HOVER = wp.constant(0.12)  # palm height over the ground while still away from its goal [m]
 HK_SWING = wp.constant(1.2)  # shortest hand swing [s] (the targets move at the bounded rate)
 HK_PLACED = wp.constant(0.1)  # palm within this of its target before the push [m]
+HK_PLACED_DOWN = wp.constant(0.25)  # ... or on the ground within this of it [m]
 HK_PLACE_TIMEOUT = wp.constant(2.5)  # ... or this long after the swing began [s]
 HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of the arm from the palm (hips straight)
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
@@ -984,7 +985,9 @@ def _update_characters(
                     late = int(rise_tuck[c] > HK_PLACE_TIMEOUT)
                     _swing_clock(rise_limb_target, rise_limb_from, rise_limb_t, c, i, speed, HK_SWING, dt)
                     off = wp.length(_horizontal(tip - rise_limb_target[c, i]))
-                    if rise_limb_t[c, i] >= 1.0 and (off < HK_PLACED or late == 1):
+                    down = int(tip[2] < r_hand + 0.03)
+                    near = int(off < HK_PLACED or (down == 1 and off < HK_PLACED_DOWN))
+                    if rise_limb_t[c, i] >= 1.0 and (near == 1 or late == 1):
                         rise_limb_mode[c, i] = LIMB_PLANTED
                     else:
                         done = 0
@@ -1290,9 +1293,11 @@ def _update_characters(
                 elbow_back = float(0.0)
                 if push_arms == 1:
                     elbow_back = HK_ELBOW_BACK
-                    if mode == LIMB_SWING:
+                    if mode == LIMB_SWING and rise_limb_t[c, i] < 1.0:
                         # the palm hovers over the ground until it is over its goal (dragged on the ground,
-                        # friction stops it short)
+                        # friction stops it short); once the swing's time is up it comes down where it is (a goal
+                        # out of reach kept it hovering: a tall body's palms stayed 0.3-0.45 m up, elbows folded,
+                        # until the placing timeout, and its push-up then ran out of time with the chest low)
                         tip = tip_l
                         if i == 1:
                             tip = tip_r
