@@ -296,9 +296,10 @@ def _support_torques(
     Limbs (and the head) carried by the body get τ = Jᵀ(−m g) of the bodies they hold up. ``force`` [N] is a
     virtual force on the CoM, shared among the supporting limbs (``weight``: left/right hand, left/right foot,
     summing to 1); each support's chain from its ground contact to the trunk gets τ = Jᵀ F_i, so the ground
-    reaction, not an assist force, carries the body (Coros et al. 2010). ``knee_support`` marks legs that bear
-    on the knee (the chain is then the hip only). All torques are internal: equal and opposite on the two
-    bodies of a joint. Returns the DoF torques [N·m], shape (31,).
+    reaction, not an assist force, carries the body (Coros et al. 2010); a foot-bearing leg's F_i is turned along
+    the leg's line to the CoM across the stance, so its ankle gets no inversion torque. ``knee_support`` marks
+    legs that bear on the knee (the chain is then the hip only). All torques are internal: equal and opposite on
+    the two bodies of a joint. Returns the DoF torques [N·m], shape (31,).
     """
     base = c * BODY_COUNT
     gvec = wp.vec3(0.0, 0.0, -9.81)
