@@ -181,7 +181,9 @@ TUCK_THORAX = wp.constant(0.634)
 TUCK_NECK = wp.constant(-0.3)
 # Phase 2's CoM servo, integral terms:
 LIFT_KI = wp.constant(1.5)  # pelvis shift rate per metre of CoM error [1/s]
-LIFT_BIAS_MAX = wp.constant(0.06)  # ... at most this far [m]
+# ... at most this far [m] (at 6 cm, bodies drifting sideways near the top of the rise held it saturated, the
+# pelvis goal ~9 cm off the pelvis, and fell over a foot: prone sets 47/64 and 55/64 stood, at 12 cm 54 and 56)
+LIFT_BIAS_MAX = wp.constant(0.12)
 LIFT_KI_LEAN = wp.constant(3.0)  # extra trunk lean rate per metre of CoM error behind the soles [rad/(m s)]
 LIFT_LEAN_MAX = wp.constant(0.5)  # ... at most this much [rad]
 YAW_LEAD = wp.constant(0.15)  # the commanded trunk's yaw leads the pelvis's by at most this [rad]
