@@ -391,6 +391,12 @@ def _hand_tip(body_q: wp.array[wp.transform], body: int, reach: float):
 
 
 @wp.func
+def _palm_down(tip: wp.vec3, r_hand: float):
+    """1 if a palm point (``_hand_tip``) touches the ground: within 3 cm of its resting height ``r_hand`` [m]."""
+    return int(tip[2] < r_hand + 0.03)
+
+
+@wp.func
 def _horizontal(v: wp.vec3):
     return wp.vec3(v[0], v[1], 0.0)
 
@@ -718,11 +724,11 @@ def _update_characters(
     tip_l = _hand_tip(body_q_in, base + FOREARM_L, reach)
     tip_r = _hand_tip(body_q_in, base + FOREARM_R, reach)
     all_count = count
-    if tip_l[2] < r_hand + 0.03:
+    if _palm_down(tip_l, r_hand) == 1:
         pts[all_count, 0] = tip_l[0]
         pts[all_count, 1] = tip_l[1]
         all_count += 1
-    if tip_r[2] < r_hand + 0.03:
+    if _palm_down(tip_r, r_hand) == 1:
         pts[all_count, 0] = tip_r[0]
         pts[all_count, 1] = tip_r[1]
         all_count += 1
@@ -988,8 +994,7 @@ def _update_characters(
                     late = int(rise_tuck[c] > HK_PLACE_TIMEOUT)
                     _swing_clock(rise_limb_target, rise_limb_from, rise_limb_t, c, i, speed, HK_SWING, dt)
                     off = wp.length(_horizontal(tip - rise_limb_target[c, i]))
-                    down = int(tip[2] < r_hand + 0.03)
-                    near = int(off < HK_PLACED or (down == 1 and off < HK_PLACED_DOWN))
+                    near = int(off < HK_PLACED or (_palm_down(tip, r_hand) == 1 and off < HK_PLACED_DOWN))
                     if rise_limb_t[c, i] >= 1.0 and (near == 1 or late == 1):
                         rise_limb_mode[c, i] = LIMB_PLANTED
                     else:
