@@ -282,6 +282,12 @@ class RiseMemory:
         x, y in the world [m], extra trunk lean [rad]), shape (character_count,)."""
         self.foot_heading = wp.zeros((n, 2), dtype=wp.vec3, device=dev)
         """Horizontal toe direction of each planted foot (left, right), shape (character_count, 2)."""
+        self.slip_anchor = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
+        """Contact point (palm, sole centre) of each support limb where it was planted [m], shape
+        (character_count, 4)."""
+        self.slip = wp.full((n, 4), -1.0, dtype=float, device=dev)
+        """Farthest each support limb's contact point has drifted on the ground plane from where it was planted,
+        this support interval [m] (-1: not a support), shape (character_count, 4)."""
         self.stood_timer = wp.zeros(n, dtype=float, device=dev)
         """Time the "stood up" criteria have held [s], shape (character_count,)."""
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)

@@ -659,6 +659,8 @@ def _update_characters(
     rise_lift_spine: wp.array[wp.vec2],
     rise_lift_bias: wp.array[wp.vec3],
     rise_foot_heading: wp.array2d[wp.vec3],
+    rise_slip_anchor: wp.array2d[wp.vec3],
+    rise_slip: wp.array2d[float],
     # State out:
     time_out: wp.array[float],
     phase_out: wp.array[wp.int32],
@@ -1482,15 +1484,43 @@ def _update_characters(
         metrics_out[c, M_RISE_TIME] = metrics_out[c, M_RISE_TIME] + dt
         if support_all <= 0.0:
             metrics_out[c, M_BALANCED] = metrics_out[c, M_BALANCED] + dt
-        slip = float(0.0)
-        for i in range(4):
-            if rise_limb_mode[c, i] == LIMB_PLANTED:
-                body = base + FOREARM_L + 2 * i
-                if i >= 2:
-                    body = base + FOOT_L + 3 * (i - 2)
-                v = body_qd_in[body]
-                slip += wp.length(wp.vec3(v[0], v[1], 0.0)) * dt
-        metrics_out[c, M_SLIP] = metrics_out[c, M_SLIP] + slip
+
+    # Support slip: for each interval in which a limb is a support, the farthest its contact point (palm, sole
+    # centre) drifts on the ground plane from where it was planted; the metric sums the intervals. (Before, the
+    # path length of the forearm's and the foot's centre counted jitter and a forearm turning about its planted
+    # palm, and the feet counted through the push-up and the tuck: ~4 m of "slip" in every rise from the ground.)
+    # The roll (phase 0, stage 0) has no supports (its limb modes are left from the last attempt); in the push-up
+    # the knees bear and the feet drag behind them, and in the tuck the feet swing forward under the body until
+    # they come down: only then are they supports.
+    hands_bear = int(rising)
+    feet_bear = int(rising)
+    if new_phase == ROLLING and rise_stage[c] == 0:
+        hands_bear = 0
+    if new_phase == ROLLING and (rise_stage[c] <= 1 or rise_tuck[c] < TUCK_T0 + TUCK_GAP + 2.0 * TUCK_SWING):
+        feet_bear = 0
+    for i in range(4):
+        bears = hands_bear
+        if i >= 2:
+            bears = feet_bear
+        if bears == 1 and rise_limb_mode[c, i] == LIMB_PLANTED:
+            point = tip_l
+            if i == 1:
+                point = tip_r
+            if i >= 2:
+                point = wp.transform_point(
+                    body_q_in[base + FOOT_L + 3 * (i - 2)],
+                    body_shape_offset[c, FOOT_L + 3 * (i - 2)] - wp.vec3(0.0, 0.0, body_half_extent[c, FOOT_L][2]),
+                )
+            drift = float(0.0)
+            if rise_slip[c, i] < 0.0:
+                rise_slip_anchor[c, i] = point
+            else:
+                drift = wp.length(_horizontal(point - rise_slip_anchor[c, i]))
+            if drift > rise_slip[c, i]:
+                metrics_out[c, M_SLIP] = metrics_out[c, M_SLIP] + drift - wp.max(rise_slip[c, i], 0.0)
+                rise_slip[c, i] = drift
+        else:
+            rise_slip[c, i] = -1.0
 
     peak, violated = _apply_pd(
         c,
@@ -1579,6 +1609,8 @@ def update_characters(model, state_in, state_out, control):
             rise.lift_spine,
             rise.lift_bias,
             rise.foot_heading,
+            rise.slip_anchor,
+            rise.slip,
         ],
         outputs=[
             state_out.time,

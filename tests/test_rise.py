@@ -124,6 +124,24 @@ def test_crouched_characters_of_three_sizes_stand_up_and_stay_standing(rise):
     assert (m["peak_torque_ratio"] <= 1.0 + 1e-5).all(), "torques stay inside each character's strength"
 
 
+def test_support_slip_is_the_contact_points_drift_from_where_they_were_planted(rise):
+    """support_slip sums, over each interval a limb is a support, the farthest its contact point (palm, sole
+    centre) drifts on the ground from where it was planted. Phase 2 from a crouch keeps its feet where they are:
+    a few cm at most. The metric includes every interval still open (rise.slip, the farthest drift so far; -1
+    where a limb is not a support), and once standing no limb is a support. (The old metric was a path length of
+    the forearm's and the foot's centres and counted the feet through the push-up and the tuck and the hands
+    through the roll: ~4 m in every rise from the ground.)"""
+    _model, sim, phases, _ = rise
+    slip = sim.metrics()["support_slip"]
+    open_drift = sim.state.rise.slip.numpy()
+    assert (slip >= 0.0).all()
+    assert (slip[: len(SIZES)] < 0.05).all(), slip[: len(SIZES)]
+    assert (slip >= np.maximum(open_drift, 0.0).sum(axis=1) - 1e-5).all()
+    standing = phases[-1] == cr.RisePhase.STANDING
+    assert standing.sum() >= len(SIZES)
+    assert (open_drift[standing] == -1.0).all()
+
+
 @pytest.mark.parametrize("character", DEEP_SQUATS, ids=["deep", "deep-rounded"])
 def test_deep_squat_with_the_com_behind_the_soles_stands_up(rise, character):
     model, sim, phases, pelvis = rise
