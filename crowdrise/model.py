@@ -273,7 +273,8 @@ class RiseMemory:
         1 leading arm across, 2 leading leg across); in the push-up (stage 1) the time since the hands' swing began
         [s]; in the tuck (stage 2) the leg schedule's step clock [s] (phase 1 takes over at 20)."""
         self.lift_start = wp.zeros(n, dtype=wp.vec3, device=dev)
-        """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused), shape (character_count,)."""
+        """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused); in phase 0's tuck, the chest's horizontal
+        heading when the tuck began (unit vector), shape (character_count,)."""
         self.lift_spine = wp.zeros(n, dtype=wp.vec2, device=dev)
         """Phase 2's start: (lumbar, thorax) flexion [rad] that unrounds as the body rises, shape
         (character_count,)."""

@@ -160,6 +160,7 @@ HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s
 # its toes had only ~0.5 s of real time to rock back over its feet (13 of 32 prone bodies then went to phase 1 and
 # collapsed); at 20, 5 of 32 did, and 25 of 96 stood against 19 of 96.
 TUCK_TIME = wp.constant(20.0)
+TUCK_YAW_HOLD = wp.constant(0.5)  # the tuck's arms turn the trunk back toward its start heading by at most [rad]
 TUCK_HOP_RATE = wp.constant(7.899)  # extra step-clock rate while the CoM is slower than 0.5 m/s [1]
 TUCK_T0 = wp.constant(0.398)  # step clock at which the right leg starts [s]
 # ... and the left leg, this much later [s]: (nearly) together the legs hop the feet in (in turn, 2.5 s apart, the
@@ -946,6 +947,14 @@ def _update_characters(
             # they straighten along their present line, which pushes the body back over the feet (without it,
             # measured: half the hops ended curled up with the pelvis level and the feet on their toe tips behind)
             q_chest = wp.transform_get_rotation(body_q_in[base + CHEST])
+            # the IK's chest is the chest turned back to its heading when the tuck began (rise_lift_start holds it
+            # in the tuck): from the chest as it is, the arms follow any yaw of the trunk about the planted hands
+            # (measured: one shoulder flexed to 2.8 rad while the other went to 0.5 over 1.5 s, and the body tipped
+            # onto its side). Prone sets: 58/64 and 59/64 stand (54, 56); turned back to the rise heading, 48 and 46.
+            hc = heading_of(q_chest)
+            h_ref = rise_lift_start[c]
+            yaw = wp.clamp(wp.atan2(wp.cross(hc, h_ref)[2], wp.dot(hc, h_ref)), -TUCK_YAW_HOLD, TUCK_YAW_HOLD)
+            q_chest = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw) * q_chest
             for i in range(2):
                 sgn = 1.0 - 2.0 * float(i)
                 target = rise_limb_target[c, i] + wp.vec3(0.0, 0.0, r_hand)
@@ -1020,6 +1029,7 @@ def _update_characters(
             if done == 1 and P[2] > 0.8 * z_table and chest_up == 1 and rise_tuck[c] > 0.6:
                 rise_stage[c] = 2  # on hands and knees: tuck the feet under
                 rise_tuck[c] = 0.0
+                rise_lift_start[c] = heading_of(wp.transform_get_rotation(body_q_in[base + CHEST]))
                 # the hands hold where the palms are (the push brings the shoulders over them and the palms
                 # slip: kept, the stage-2 goals were ~0.5 m ahead and the arms reached for them, head first)
                 rise_limb_target[c, 0] = _horizontal(tip_l)
