@@ -1517,9 +1517,9 @@ def _update_characters(
             if i == 1:
                 point = tip_r
             if i >= 2:
+                foot = FOOT_L + 3 * (i - 2)
                 point = wp.transform_point(
-                    body_q_in[base + FOOT_L + 3 * (i - 2)],
-                    body_shape_offset[c, FOOT_L + 3 * (i - 2)] - wp.vec3(0.0, 0.0, body_half_extent[c, FOOT_L][2]),
+                    body_q_in[base + foot], body_shape_offset[c, foot] - wp.vec3(0.0, 0.0, body_half_extent[c, foot][2])
                 )
             drift = float(0.0)
             if rise_slip[c, i] < 0.0:
