@@ -270,8 +270,7 @@ class RiseMemory:
         """Phase 1: time without progress toward the feet [s], shape (character_count,)."""
         self.tuck = wp.zeros(n, dtype=float, device=dev)
         """Phase 0's progress coordinate, shape (character_count,): in the roll (stage 0) the step reached (0 bridge,
-        1 leading arm across, 2 leading leg across; from 3, landing on the front: 3 plus the time since the chest
-        came over [s]); in the push-up (stage 1) the time since the hands' swing began
+        1 leading arm across, 2 leading leg across); in the push-up (stage 1) the time since the hands' swing began
         [s]; in the tuck (stage 2) the leg schedule's step clock [s] (phase 1 takes over at 20)."""
         self.lift_start = wp.zeros(n, dtype=wp.vec3, device=dev)
         """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused); in phase 0's tuck, the chest's horizontal

@@ -123,9 +123,6 @@ ROLL_TIMEOUT = wp.constant(6.0)
 ROLL_PREP = wp.constant(1.0)  # roll from the back: time to plant the leading foot before bridging off it [s]
 ROLL_CROSS = wp.constant(0.5)  # sine of the pelvis roll at which the leading arm reaches across the body [1]
 ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [1]
-ROLL_RATE_MAX = wp.constant(2.0)  # pelvis roll rate above which the leading leg stops driving the roll [rad/s]
-ROLL_LANDING = wp.constant(3.0)  # stage-0 rise_tuck value from which the roll is landing on the front [s]
-ROLL_LAND_TIME = wp.constant(0.8)  # the landing lasts at least this long before the push-up starts [s]
 # Crowd-aware roll (shared world only): the roll sweeps the pelvis ~0.5 m to the far side and swings the leading
 # arm and leg across; in a dense crowd that knocked standing neighbours over (15 of 50 soak falls rooted in a roll).
 # Blocked on both sides, the body stays RESTING until a side clears (someone nearby falls or leaves).
@@ -838,20 +835,7 @@ def _update_characters(
         if phase != ROLLING:
             rise_stage[c] = 0
             rise_tuck[c] = 0.0  # rise_roll_top was chosen on leaving RESTING
-        chest_belly = wp.quat_rotate(wp.transform_get_rotation(body_q_in[base + CHEST]), wp.vec3(1.0, 0.0, 0.0))
-        w_pelvis = wp.spatial_bottom(body_qd_in[base + PELVIS])
-        # the push-up starts from rest on the front: lying prone, or a roll landed (pelvis face down, chest over,
-        # slow, ROLL_LAND_TIME after the chest came over). Started as the pelvis passed -0.6 mid-roll, as before,
-        # the body was still turning at up to ~8 rad/s: on 32 supine bodies nearly all rolled on or back onto their
-        # side or back during the push-up (4 of 32 stood in 20 s; 9 of 32 with the landing)
-        prone = int(phase != ROLLING and belly[2] < -0.6)
-        landed = int(
-            rise_tuck[c] > ROLL_LANDING + ROLL_LAND_TIME
-            and belly[2] < -0.9
-            and chest_belly[2] < -0.8
-            and wp.length(w_pelvis) < 1.0
-        )
-        if rise_stage[c] == 0 and (prone == 1 or landed == 1):
+        if rise_stage[c] == 0 and belly[2] < -0.6:
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
             rise_stage[c] = 1
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
@@ -909,13 +893,6 @@ def _update_characters(
                     desired[hip + 0] = 1.0
                     desired[hip + 1] = -0.4
                     desired[hip + 3] = 0.3
-                if wp.abs(wp.dot(w_pelvis, long_axis)) > ROLL_RATE_MAX:
-                    # rolling fast enough: the leg stops driving the roll (driven throughout, bodies crossed the
-                    # front at ~8 rad/s, the pelvis 0.3-0.4 m up, and rolled on over onto their other side or back)
-                    desired[hip + 0] = 0.2
-                    desired[hip + 1] = 0.0
-                    desired[hip + 2] = 0.0
-                    desired[hip + 3] = 0.4
                 if rise_tuck[c] < 0.5:
                     desired[sh + 0] = -0.7
                     desired[sh + 1] = 0.2
@@ -928,29 +905,6 @@ def _update_characters(
             desired[THORAX_TWIST] = 0.4 * s
             desired[NECK_TWIST] = 0.6 * s
             desired[LUMBAR_FLEX] = 0.3
-            if belly[2] < -0.5 and phase_time > ROLL_PREP:
-                # the pelvis over the front: the leading leg lands out to its side (an outrigger against the roll
-                # going on over onto that side)
-                desired[hip + 0] = 0.0
-                desired[hip + 1] = 0.4
-                desired[hip + 2] = 0.0
-                desired[hip + 3] = 0.2
-            if belly[2] < -0.5 and chest_belly[2] < -0.5 and phase_time > ROLL_PREP and rise_tuck[c] < ROLL_LANDING:
-                rise_tuck[c] = ROLL_LANDING  # from here rise_tuck is the landing's clock (plus ROLL_LANDING)
-            if rise_tuck[c] >= ROLL_LANDING:
-                # the chest over too: both arms down by the sides, spine untwisted; come to rest prone (tried: both
-                # arms overhead, or the lower one left there, prop the chest ~45 deg up; the leading arm held across
-                # the body, or the twist held until the chest is over, no better; rolling back onto the leading
-                # side resets rise_tuck to 2 above, and the roll drives again)
-                rise_tuck[c] = rise_tuck[c] + dt
-                desired[sh + 0] = 0.0
-                desired[sh + 1] = 0.3
-                desired[sh_low + 0] = 0.0
-                desired[sh_low + 1] = 0.3
-                desired[LUMBAR_TWIST] = 0.0
-                desired[THORAX_TWIST] = 0.0
-                desired[NECK_TWIST] = 0.0
-                desired[LUMBAR_FLEX] = 0.0
         elif rise_stage[c] == 2:
             # Tuck (phase 0, end): from hands and knees the legs swing their feet forward under the body (knee up
             # and folded, then the foot down flat with the shin forward; both together, TUCK_GAP), the hands
@@ -1080,10 +1034,7 @@ def _update_characters(
                 # slip: kept, the stage-2 goals were ~0.5 m ahead and the arms reached for them, head first)
                 rise_limb_target[c, 0] = _horizontal(tip_l)
                 rise_limb_target[c, 1] = _horizontal(tip_r)
-        # the roll and the push-up each have ROLL_TIMEOUT (the push-up on its own clock: it may follow a roll)
-        if new_phase == ROLLING and (
-            (rise_stage[c] == 0 and phase_time > ROLL_TIMEOUT) or (rise_stage[c] == 1 and rise_tuck[c] > ROLL_TIMEOUT)
-        ):
+        if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
             new_phase = SETTLING
 
     elif new_phase == CRAWLING:

@@ -72,17 +72,6 @@ CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
 
-def _belly_z(transforms: np.ndarray, body: int) -> np.ndarray:
-    """Vertical component of a body's belly (+x) axis, per character, from ``body_transforms()`` rows [1]."""
-    x, y, z, w = (transforms[:, body, 3 + k] for k in range(4))
-    return 2.0 * (x * z - w * y)
-
-
-def on_front(transforms: np.ndarray) -> np.ndarray:
-    """Per character: the pelvis lies face down and the chest has come over after it (the roll's outcome)."""
-    return (_belly_z(transforms, 0) < -0.9) & (_belly_z(transforms, 2) < -0.5)
-
-
 def _morph(scale: float) -> cr.Morphology:
     nominal = cr.Morphology()
     return cr.Morphology(height=nominal.height * scale, mass=nominal.mass * scale**2.5)
@@ -111,16 +100,13 @@ def rise():
         builder.add_character(position=(3.0 * c, 0.0), pose=pose, start_phase="lifting")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
-    phases, pelvis, stages, front = [], [], [], []
+    phases, pelvis, stages = [], [], []
     for _ in range(int(SECONDS * model.physics_config.fps)):
         sim.step_frame()
         phases.append(sim.phases().copy())
-        q = sim.body_transforms()
-        pelvis.append(q[:, 0, 2].copy())
-        front.append(on_front(q))
+        pelvis.append(sim.body_transforms()[:, 0, 2].copy())
         stages.append(sim.state.rise.stage.numpy().copy())
     sim.stages = np.array(stages)  # rise stage per frame and character (phase 0: 0 roll, 1 push-up, 2 tuck)
-    sim.front = np.array(front)  # per frame and character: pelvis face down, chest over (``on_front``)
     return model, sim, np.array(phases), np.array(pelvis)
 
 
@@ -233,18 +219,14 @@ def test_rise_controller_writes_no_body_forces(rise):
 @pytest.mark.parametrize("character", [ON_BACK, ON_SIDE], ids=["supine", "side"])
 def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     """Phase 0's roll: a body lying on its back (or on its side, which settles onto its back) plants its leading
-    foot, bridges off it and reaches across, and ends on its front: the pelvis face down (belly axis below -0.9
-    vertical) with the chest come over after it. Before this roll, supine bodies never turned over. (The test used
-    to take the push-up's start as the sign; that started at a pelvis belly axis of -0.6 mid-roll, with the body
-    still turning. The push-up now waits for the landing to come to rest, chest over too, which the side-lying
-    body here does not hold on its first roll: it rolls back. That is one of the roll's open failures, counted in
-    the rise benchmark, not this test's subject.)"""
+    foot, bridges off it and reaches across, and ends on its front: the push-up stage starts, which needs the
+    pelvis's belly axis pointing down (below -0.6 vertical). Before this roll, supine bodies never turned over."""
     model, sim, phases, _pelvis = rise
     rolling = phases[:, character] == cr.RisePhase.ROLLING
     assert rolling.any()
-    front = rolling & sim.front[:, character]
-    assert front.any(), "never got onto its front"
-    first = int(np.argmax(front)) / model.physics_config.fps
+    on_front = rolling & (sim.stages[:, character] >= 1)
+    assert on_front.any(), "never got onto its front"
+    first = int(np.argmax(on_front)) / model.physics_config.fps
     assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
 
 
@@ -275,7 +257,7 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
     reached = np.zeros(len(seeds), dtype=bool)
     for _ in range(int(3.5 * model.physics_config.fps)):
         sim.step_frame()
-        reached |= on_front(sim.body_transforms())
+        reached |= sim.state.rise.stage.numpy() >= 1
         assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
     assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
 
@@ -298,7 +280,7 @@ def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits
     landed_y = None
     for _ in range(int(5.0 * model.physics_config.fps)):
         sim.step_frame()
-        if landed_y is None and on_front(sim.body_transforms())[0]:
+        if landed_y is None and sim.state.rise.stage.numpy()[0] >= 1:
             landed_y = sim.body_transforms()[0, 0, 1]
     phases = sim.phases()
     assert landed_y is not None, "never rolled onto its front"
