@@ -1034,7 +1034,10 @@ def _update_characters(
                 # slip: kept, the stage-2 goals were ~0.5 m ahead and the arms reached for them, head first)
                 rise_limb_target[c, 0] = _horizontal(tip_l)
                 rise_limb_target[c, 1] = _horizontal(tip_r)
-        if phase_time > ROLL_TIMEOUT and new_phase == ROLLING and rise_stage[c] != 2:
+        # the roll and the push-up each have ROLL_TIMEOUT (the push-up on its own clock: it may follow a roll)
+        if new_phase == ROLLING and (
+            (rise_stage[c] == 0 and phase_time > ROLL_TIMEOUT) or (rise_stage[c] == 1 and rise_tuck[c] > ROLL_TIMEOUT)
+        ):
             new_phase = SETTLING
 
     elif new_phase == CRAWLING:
