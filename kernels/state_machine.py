@@ -837,6 +837,8 @@ def _update_characters(
             rise_tuck[c] = 0.0  # rise_roll_top was chosen on leaving RESTING
         if rise_stage[c] == 0 and belly[2] < -0.6:
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
+            if phase == ROLLING:
+                rise_roll_top[c] = rise_roll_top[c] + 2  # marks a push-up begun mid-roll (see the chest timeout)
             rise_stage[c] = 1
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
             rise_heading[c] = h
@@ -1026,6 +1028,12 @@ def _update_characters(
             # on hands and knees once the arms have pushed the chest up, not only the hips (the hips rise
             # faster than the rate-limited arms straighten: measured, the tuck then started chest down)
             chest_up = int(sh_z > HK_CHEST_UP * (upper_arm + reach) or rise_tuck[c] > HK_CHEST_TIMEOUT)
+            if sh_z <= HK_CHEST_UP * (upper_arm + reach) and rise_tuck[c] > HK_CHEST_TIMEOUT and rise_roll_top[c] >= 2:
+                # a push-up begun mid-roll that has not raised the chest: rest on the front and start again from
+                # there (tucked from it, the body fell onto its side: CPU soak crowd, 1 of 62 such tucks rose,
+                # and the next attempt had to roll again; prone attempts' tucks rose 60 of 98)
+                new_phase = SETTLING
+                chest_up = 0
             if done == 1 and P[2] > 0.8 * z_table and chest_up == 1 and rise_tuck[c] > 0.6:
                 rise_stage[c] = 2  # on hands and knees: tuck the feet under
                 rise_tuck[c] = 0.0
