@@ -151,6 +151,7 @@ HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of th
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.88)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
+HK_ROLL_GIVE_UP = wp.constant(2.5)  # a push-up begun mid-roll, its chest not up this long after, ends the attempt [s]
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
 # (so ~9x real time: knee up and foot down take ~0.1 s each, a hop of the feet under the body). The schedule's
 # constants come from a cross-entropy search on the CPU (random prone bodies, scored on standing up;
@@ -1028,7 +1029,7 @@ def _update_characters(
             # on hands and knees once the arms have pushed the chest up, not only the hips (the hips rise
             # faster than the rate-limited arms straighten: measured, the tuck then started chest down)
             chest_up = int(sh_z > HK_CHEST_UP * (upper_arm + reach) or rise_tuck[c] > HK_CHEST_TIMEOUT)
-            if sh_z <= HK_CHEST_UP * (upper_arm + reach) and rise_tuck[c] > HK_CHEST_TIMEOUT and rise_roll_top[c] >= 2:
+            if sh_z <= HK_CHEST_UP * (upper_arm + reach) and rise_tuck[c] > HK_ROLL_GIVE_UP and rise_roll_top[c] >= 2:
                 # a push-up begun mid-roll that has not raised the chest: rest on the front and start again from
                 # there (tucked from it, the body fell onto its side: CPU soak crowd, 1 of 62 such tucks rose,
                 # and the next attempt had to roll again; prone attempts' tucks rose 60 of 98)
