@@ -293,6 +293,8 @@ class RiseMemory:
         """Time the "stood up" criteria have held [s], shape (character_count,)."""
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)
         """Side that leads a roll (0 left, 1 right), shape (character_count,)."""
+        self.push_from_roll = wp.zeros(n, dtype=wp.int32, device=dev)
+        """1 while the attempt's push-up began mid-roll (0: from rest on the front), shape (character_count,)."""
 
 
 class CrowdControl:

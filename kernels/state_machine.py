@@ -656,6 +656,7 @@ def _update_characters(
     rise_stall: wp.array[float],
     rise_stood_timer: wp.array[float],
     rise_roll_top: wp.array[wp.int32],
+    rise_push_from_roll: wp.array[wp.int32],
     rise_tuck: wp.array[float],
     rise_lift_start: wp.array[wp.vec3],
     rise_lift_spine: wp.array[wp.vec2],
@@ -838,8 +839,7 @@ def _update_characters(
             rise_tuck[c] = 0.0  # rise_roll_top was chosen on leaving RESTING
         if rise_stage[c] == 0 and belly[2] < -0.6:
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
-            if phase == ROLLING:
-                rise_roll_top[c] = rise_roll_top[c] + 2  # marks a push-up begun mid-roll (see the chest timeout)
+            rise_push_from_roll[c] = int(phase == ROLLING)  # begun mid-roll, not from rest (see HK_ROLL_GIVE_UP)
             rise_stage[c] = 1
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
             rise_heading[c] = h
@@ -1028,8 +1028,9 @@ def _update_characters(
             rise_pitch_cmd[c] = rise_pitch_cmd[c] + wp.clamp(1.5708 - rise_pitch_cmd[c], -0.5 * dt, 0.5 * dt)
             # on hands and knees once the arms have pushed the chest up, not only the hips (the hips rise
             # faster than the rate-limited arms straighten: measured, the tuck then started chest down)
-            chest_up = int(sh_z > HK_CHEST_UP * (upper_arm + reach) or rise_tuck[c] > HK_CHEST_TIMEOUT)
-            if sh_z <= HK_CHEST_UP * (upper_arm + reach) and rise_tuck[c] > HK_ROLL_GIVE_UP and rise_roll_top[c] >= 2:
+            chest_raised = int(sh_z > HK_CHEST_UP * (upper_arm + reach))
+            chest_up = int(chest_raised == 1 or rise_tuck[c] > HK_CHEST_TIMEOUT)
+            if chest_raised == 0 and rise_tuck[c] > HK_ROLL_GIVE_UP and rise_push_from_roll[c] == 1:
                 # a push-up begun mid-roll that has not raised the chest: rest on the front and start again from
                 # there (tucked from it, the body fell onto its side: CPU soak crowd, 1 of 62 such tucks rose,
                 # and the next attempt had to roll again; prone attempts' tucks rose 60 of 98)
@@ -1626,6 +1627,7 @@ def update_characters(model, state_in, state_out, control):
             rise.stall,
             rise.stood_timer,
             rise.roll_top,
+            rise.push_from_roll,
             rise.tuck,
             rise.lift_start,
             rise.lift_spine,
