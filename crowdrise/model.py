@@ -270,8 +270,9 @@ class RiseMemory:
         """Phase 1: time without progress toward the feet [s], shape (character_count,)."""
         self.tuck = wp.zeros(n, dtype=float, device=dev)
         """Phase 0's progress coordinate, shape (character_count,): in the roll (stage 0) the step reached (0 bridge,
-        1 leading arm across, 2 leading leg across); in the push-up (stage 1) the time since the hands' swing began
-        [s]; in the tuck (stage 2) the leg schedule's step clock [s] (phase 1 takes over at 20)."""
+        1 leading arm across, 2 leading leg across; from 3, landed face down and braced, counting up [s]); in the
+        push-up (stage 1) the time since the hands' swing began [s]; in the tuck (stage 2) the leg schedule's step
+        clock [s] (phase 1 takes over at 20)."""
         self.lift_start = wp.zeros(n, dtype=wp.vec3, device=dev)
         """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused); in phase 0's tuck, the chest's horizontal
         heading when the tuck began (unit vector), shape (character_count,)."""
@@ -294,7 +295,7 @@ class RiseMemory:
         self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)
         """Side that leads a roll (0 left, 1 right), shape (character_count,)."""
         self.push_from_roll = wp.zeros(n, dtype=wp.int32, device=dev)
-        """1 while the attempt's push-up began mid-roll (0: from rest on the front), shape (character_count,)."""
+        """1 while the attempt's push-up followed its roll (0: from rest on the front), shape (character_count,)."""
 
 
 class CrowdControl:

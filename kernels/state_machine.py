@@ -123,6 +123,22 @@ ROLL_TIMEOUT = wp.constant(6.0)
 ROLL_PREP = wp.constant(1.0)  # roll from the back: time to plant the leading foot before bridging off it [s]
 ROLL_CROSS = wp.constant(0.5)  # sine of the pelvis roll at which the leading arm reaches across the body [1]
 ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [1]
+# Landing (the roll's end). The body falls from its side onto its front at ~5 rad/s; with the push-up's arms
+# swinging to their goals (hovering, at the bounded target rate) nothing stopped it, and it rolled on over the
+# leading side onto its back (isolated supine bodies, seed 500: 26 of 31 turned on 50-280 deg past face down, and
+# the next attempt had to roll again). Braced, 29 of 32 stay on the front. The push-up that follows rarely raises
+# the chest from the brace (its timeout, then the tuck fails), so it keeps HK_ROLL_GIVE_UP: the body rests on its
+# front and the next attempt starts prone, from rest (supine bodies standing in 20 s: 17 of 32, against 7).
+ROLL_LANDED = wp.constant(3.0)  # the roll's progress (rise_tuck in stage 0) once face down; counts up from here [s]
+ROLL_LAND_MIN = wp.constant(0.3)  # landed: brace at least this long [s]
+ROLL_LAND_MAX = wp.constant(2.0)  # ... and at most this long before the push-up starts anyway [s]
+ROLL_CALM_ANG = wp.constant(1.0)  # ... the push-up starts once every body turns slower than this [rad/s]
+# Brace: the leading arm's palm beside the chest (elbow up and back, the push-up's arm: it props the leading side,
+# which the roll would go on over), the lower arm stays overhead and a little out, the legs apart.
+ROLL_BRACE_LEAD = wp.constant(wp.vec3(-0.9, 0.3, 1.8))  # leading arm: shoulder flexion, abduction, elbow [rad]
+ROLL_BRACE_LOW = wp.constant(wp.vec3(2.4, 0.4, 0.0))  # lower arm: shoulder flexion, abduction, elbow [rad]
+ROLL_BRACE_HIP_ABDUCT = wp.constant(0.35)  # [rad]
+ROLL_BRACE_KNEE = wp.constant(0.2)  # [rad]
 # Crowd-aware roll (shared world only): the roll sweeps the pelvis ~0.5 m to the far side and swings the leading
 # arm and leg across; in a dense crowd that knocked standing neighbours over (15 of 50 soak falls rooted in a roll).
 # Blocked on both sides, the body stays RESTING until a side clears (someone nearby falls or leaves).
@@ -151,7 +167,7 @@ HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of th
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.88)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
-HK_ROLL_GIVE_UP = wp.constant(2.5)  # a push-up begun mid-roll, its chest not up this long after, ends the attempt [s]
+HK_ROLL_GIVE_UP = wp.constant(2.5)  # a push-up after a roll, its chest not up this long after, ends the attempt [s]
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
 # (so ~9x real time: knee up and foot down take ~0.1 s each, a hop of the feet under the body). The schedule's
 # constants come from a cross-entropy search on the CPU (random prone bodies, scored on standing up;
@@ -837,9 +853,19 @@ def _update_characters(
         if phase != ROLLING:
             rise_stage[c] = 0
             rise_tuck[c] = 0.0  # rise_roll_top was chosen on leaving RESTING
-        if rise_stage[c] == 0 and belly[2] < -0.6:
+        if rise_stage[c] == 0 and phase == ROLLING and belly[2] < -0.6 and rise_tuck[c] < ROLL_LANDED:
+            rise_tuck[c] = ROLL_LANDED  # rolled onto the front: brace and come to rest before the push-up
+        landing = int(rise_stage[c] == 0 and rise_tuck[c] >= ROLL_LANDED)
+        if landing == 1:
+            rise_tuck[c] = rise_tuck[c] + dt
+            if belly[2] > -0.2:
+                new_phase = SETTLING  # rolled off the front again
+            calm = int(max_ang < ROLL_CALM_ANG and belly[2] < -0.8 and rise_tuck[c] > ROLL_LANDED + ROLL_LAND_MIN)
+            if calm == 1 or rise_tuck[c] > ROLL_LANDED + ROLL_LAND_MAX:
+                landing = 0
+        if new_phase == ROLLING and rise_stage[c] == 0 and landing == 0 and belly[2] < -0.6:
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
-            rise_push_from_roll[c] = int(phase == ROLLING)  # begun mid-roll, not from rest (see HK_ROLL_GIVE_UP)
+            rise_push_from_roll[c] = int(phase == ROLLING)  # after the roll's landing, not from rest (HK_ROLL_GIVE_UP)
             rise_stage[c] = 1
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
             rise_heading[c] = h
@@ -861,7 +887,18 @@ def _update_characters(
                 rise_limb_mode[c, i] = LIMB_SWING
             _plant_feet(body_q_in, base, c, rise_limb_target, rise_limb_mode, rise_foot_heading)
             rise_tuck[c] = 0.0  # stage 1's clock
-        if rise_stage[c] == 0:
+        if landing == 1:
+            # landed on the front: braced against rolling on over (see ROLL_BRACE_LEAD)
+            for i in range(2):
+                arm = ROLL_BRACE_LOW
+                if i == rise_roll_top[c]:
+                    arm = ROLL_BRACE_LEAD  # the side that led the roll: rise_roll_top 0 is the left
+                desired[SHOULDER_L + 4 * i + 0] = arm[0]
+                desired[SHOULDER_L + 4 * i + 1] = arm[1]
+                desired[SHOULDER_L + 4 * i + 3] = arm[2]
+                desired[HIP_L + 7 * i + 1] = ROLL_BRACE_HIP_ABDUCT
+                desired[HIP_L + 7 * i + 3] = ROLL_BRACE_KNEE
+        elif rise_stage[c] == 0:
             # Supine or on the side: roll over the front (paper phase 0), led by the upper side's arm and leg.
             s = 1.0
             hip = HIP_L
@@ -1031,7 +1068,7 @@ def _update_characters(
             chest_raised = int(sh_z > HK_CHEST_UP * (upper_arm + reach))
             chest_up = int(chest_raised == 1 or rise_tuck[c] > HK_CHEST_TIMEOUT)
             if chest_raised == 0 and rise_tuck[c] > HK_ROLL_GIVE_UP and rise_push_from_roll[c] == 1:
-                # a push-up begun mid-roll that has not raised the chest: rest on the front and start again from
+                # a push-up after a roll that has not raised the chest: rest on the front and start again from
                 # there (tucked from it, the body fell onto its side: CPU soak crowd, 1 of 62 such tucks rose,
                 # and the next attempt had to roll again; prone attempts' tucks rose 60 of 98)
                 new_phase = SETTLING

@@ -100,13 +100,15 @@ def rise():
         builder.add_character(position=(3.0 * c, 0.0), pose=pose, start_phase="lifting")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
-    phases, pelvis, stages = [], [], []
+    phases, pelvis, stages, tucks = [], [], [], []
     for _ in range(int(SECONDS * model.physics_config.fps)):
         sim.step_frame()
         phases.append(sim.phases().copy())
         pelvis.append(sim.body_transforms()[:, 0, 2].copy())
         stages.append(sim.state.rise.stage.numpy().copy())
+        tucks.append(sim.state.rise.tuck.numpy().copy())
     sim.stages = np.array(stages)  # rise stage per frame and character (phase 0: 0 roll, 1 push-up, 2 tuck)
+    sim.tucks = np.array(tucks)  # phase 0's progress coordinate (in the roll, >= 3 once landed face down)
     return model, sim, np.array(phases), np.array(pelvis)
 
 
@@ -219,15 +221,35 @@ def test_rise_controller_writes_no_body_forces(rise):
 @pytest.mark.parametrize("character", [ON_BACK, ON_SIDE], ids=["supine", "side"])
 def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     """Phase 0's roll: a body lying on its back (or on its side, which settles onto its back) plants its leading
-    foot, bridges off it and reaches across, and ends on its front: the push-up stage starts, which needs the
-    pelvis's belly axis pointing down (below -0.6 vertical). Before this roll, supine bodies never turned over."""
+    foot, bridges off it and reaches across, and gets onto its front: the pelvis's belly axis points down (below
+    -0.6 vertical), which starts the roll's landing (or, from rest, the push-up). Before this roll, supine bodies
+    never turned over."""
     model, sim, phases, _pelvis = rise
     rolling = phases[:, character] == cr.RisePhase.ROLLING
     assert rolling.any()
-    on_front = rolling & (sim.stages[:, character] >= 1)
+    landed = (sim.stages[:, character] == 0) & (sim.tucks[:, character] >= 3.0)
+    on_front = rolling & ((sim.stages[:, character] >= 1) | landed)
     assert on_front.any(), "never got onto its front"
     first = int(np.argmax(on_front)) / model.physics_config.fps
     assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
+
+
+def test_the_roll_lands_braced_and_the_push_up_starts_face_down(rise):
+    """The roll drops the body from its side onto its front at ~5 rad/s. Unbraced (the push-up's arms swinging to
+    their goals) most supine bodies rolled on over the leading side onto their back; braced (the leading palm
+    beside the chest, the lower arm overhead, the legs apart) the supine body stops face down and, once it turns
+    slower than 1 rad/s (or after 2 s), starts the push-up still in the roll's attempt: it never rolled off."""
+    model, sim, phases, _pelvis = rise
+    c = ON_BACK
+    landed = (phases[:, c] == cr.RisePhase.ROLLING) & (sim.stages[:, c] == 0) & (sim.tucks[:, c] >= 3.0)
+    assert landed.any(), "the roll never landed on the front"
+    start = int(np.argmax(landed))
+    pushing = (phases[start:, c] == cr.RisePhase.ROLLING) & (sim.stages[start:, c] == 1)
+    assert pushing.any(), "no push-up after the landing"
+    end = start + int(np.argmax(pushing))
+    assert (phases[start:end, c] == cr.RisePhase.ROLLING).all(), "rolled off its front while landing"
+    fps = model.physics_config.fps
+    assert 0.3 <= (end - start) / fps <= 2.0 + 2.0 / fps  # ROLL_LAND_MIN .. ROLL_LAND_MAX
 
 
 def test_a_strong_character_lands_from_the_roll_without_going_unstable(rise):
@@ -246,7 +268,8 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
     landed: with the hands still swinging into place the support went through both feet's chains (Jᵀ F), and the
     leg still crossed over from the roll was in the air (~500 rad/s in one substep). 11 of 20 supine and
     side-lying children were quarantined within 6 s, these 6 seeds by 2.8 s. Only legs on the ground bear now,
-    through the knees on hands and knees."""
+    through the knees on hands and knees. (The push-up now starts only once the roll's landing is calm: "landed"
+    here is the body reaching its front, the landing's start.)"""
     builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=5, rise=True)
     child = cr.Morphology(height=1.0, mass=16.0)
     seeds = (10, 12, 13, 14, 15, 18)
@@ -257,7 +280,8 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
     reached = np.zeros(len(seeds), dtype=bool)
     for _ in range(int(3.5 * model.physics_config.fps)):
         sim.step_frame()
-        reached |= sim.state.rise.stage.numpy() >= 1
+        stage = sim.state.rise.stage.numpy()
+        reached |= (stage >= 1) | ((stage == 0) & (sim.state.rise.tuck.numpy() >= 3.0))
         assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
     assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
 
