@@ -127,8 +127,8 @@ ROLL_OVER = wp.constant(0.7)  # ... and at which the leading leg swings across [
 # swinging to their goals (hovering, at the bounded target rate) nothing stopped it, and it rolled on over the
 # leading side onto its back (isolated supine bodies, seed 500: 26 of 31 turned on 50-280 deg past face down, and
 # the next attempt had to roll again). Braced, 29 of 32 stay on the front. The push-up that follows rarely raises
-# the chest from the brace (its timeout, then the tuck fails), so it keeps HK_ROLL_GIVE_UP: the body rests on its
-# front and the next attempt starts prone, from rest (supine bodies standing in 20 s: 17 of 32, against 7).
+# the chest from the brace (its timeout, then the tuck fails), so it has HK_ROLL_GIVE_UP: the body rests on its
+# front and the next attempt starts prone, from rest (supine bodies standing in 20 s: 20 of 32, against 7).
 ROLL_LANDED = wp.constant(3.0)  # the roll's progress (rise_tuck in stage 0) once face down; counts up from here [s]
 ROLL_LAND_MIN = wp.constant(0.3)  # landed: brace at least this long [s]
 ROLL_LAND_MAX = wp.constant(2.0)  # ... and at most this long before the push-up starts anyway [s]
@@ -167,7 +167,10 @@ HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of th
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.88)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
-HK_ROLL_GIVE_UP = wp.constant(2.5)  # a push-up after a roll, its chest not up this long after, ends the attempt [s]
+# A push-up after a roll, its chest not up this long after it began, ends the attempt [s]. (3.5 s, then 2.5 s in
+# session 14; after the braced landing the push-up rarely raises the chest at all: fallen on four seeds 379/447 at
+# 1.5 s against 362/447 at 2.5 s; at 1.0 s seed 0 gave 88 against 95.)
+HK_ROLL_GIVE_UP = wp.constant(1.5)
 # The tuck's leg schedule runs on a step clock [s]: real time, plus TUCK_HOP_RATE times it while the body is slow
 # (so ~9x real time: knee up and foot down take ~0.1 s each, a hop of the feet under the body). The schedule's
 # constants come from a cross-entropy search on the CPU (random prone bodies, scored on standing up;
