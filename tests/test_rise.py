@@ -15,6 +15,7 @@ import warp as wp
 
 import crowdrise as cr
 from crowdrise.kernels import apply_events, update_characters
+from crowdrise.kernels.state_machine import ROLL_LAND_MAX, ROLL_LAND_MIN, ROLL_LANDED
 
 SIZES = (0.85, 1.0, 1.15)
 CROUCH = {
@@ -72,6 +73,11 @@ CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
 
+def _landed(stages: np.ndarray, tucks: np.ndarray) -> np.ndarray:
+    """Where the roll has landed face down (stage 0 with its progress coordinate at ROLL_LANDED or more)."""
+    return (stages == 0) & (tucks >= ROLL_LANDED)
+
+
 def _morph(scale: float) -> cr.Morphology:
     nominal = cr.Morphology()
     return cr.Morphology(height=nominal.height * scale, mass=nominal.mass * scale**2.5)
@@ -108,7 +114,7 @@ def rise():
         stages.append(sim.state.rise.stage.numpy().copy())
         tucks.append(sim.state.rise.tuck.numpy().copy())
     sim.stages = np.array(stages)  # rise stage per frame and character (phase 0: 0 roll, 1 push-up, 2 tuck)
-    sim.tucks = np.array(tucks)  # phase 0's progress coordinate (in the roll, >= 3 once landed face down)
+    sim.tucks = np.array(tucks)  # phase 0's progress coordinate (see _landed)
     return model, sim, np.array(phases), np.array(pelvis)
 
 
@@ -227,7 +233,7 @@ def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     model, sim, phases, _pelvis = rise
     rolling = phases[:, character] == cr.RisePhase.ROLLING
     assert rolling.any()
-    landed = (sim.stages[:, character] == 0) & (sim.tucks[:, character] >= 3.0)
+    landed = _landed(sim.stages[:, character], sim.tucks[:, character])
     on_front = rolling & ((sim.stages[:, character] >= 1) | landed)
     assert on_front.any(), "never got onto its front"
     first = int(np.argmax(on_front)) / model.physics_config.fps
@@ -241,7 +247,7 @@ def test_the_roll_lands_braced_and_the_push_up_starts_face_down(rise):
     slower than 1 rad/s (or after 2 s), starts the push-up still in the roll's attempt: it never rolled off."""
     model, sim, phases, _pelvis = rise
     c = ON_BACK
-    landed = (phases[:, c] == cr.RisePhase.ROLLING) & (sim.stages[:, c] == 0) & (sim.tucks[:, c] >= 3.0)
+    landed = (phases[:, c] == cr.RisePhase.ROLLING) & _landed(sim.stages[:, c], sim.tucks[:, c])
     assert landed.any(), "the roll never landed on the front"
     start = int(np.argmax(landed))
     pushing = (phases[start:, c] == cr.RisePhase.ROLLING) & (sim.stages[start:, c] == 1)
@@ -249,7 +255,7 @@ def test_the_roll_lands_braced_and_the_push_up_starts_face_down(rise):
     end = start + int(np.argmax(pushing))
     assert (phases[start:end, c] == cr.RisePhase.ROLLING).all(), "rolled off its front while landing"
     fps = model.physics_config.fps
-    assert 0.3 <= (end - start) / fps <= 2.0 + 2.0 / fps  # ROLL_LAND_MIN .. ROLL_LAND_MAX
+    assert ROLL_LAND_MIN <= (end - start) / fps <= ROLL_LAND_MAX + 2.0 / fps
 
 
 def test_a_strong_character_lands_from_the_roll_without_going_unstable(rise):
@@ -281,7 +287,7 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
     for _ in range(int(3.5 * model.physics_config.fps)):
         sim.step_frame()
         stage = sim.state.rise.stage.numpy()
-        reached |= (stage >= 1) | ((stage == 0) & (sim.state.rise.tuck.numpy() >= 3.0))
+        reached |= (stage >= 1) | _landed(stage, sim.state.rise.tuck.numpy())
         assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
     assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
 
