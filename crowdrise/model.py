@@ -264,10 +264,11 @@ class RiseMemory:
         self.stage = wp.zeros(n, dtype=wp.int32, device=dev)
         """Sub-stage within the phase, shape (character_count,)."""
         self.best = wp.zeros(n, dtype=float, device=dev)
-        """Phase 1: closest the model got to the feet support region since the last hand swap [m], shape
-        (character_count,)."""
+        """Phase 1: closest the model got to the feet support region since the last hand swap [m]; phase 0's
+        push-up (stage 1): highest shoulder height so far [m]. Shape (character_count,)."""
         self.stall = wp.zeros(n, dtype=float, device=dev)
-        """Phase 1: time without progress toward the feet [s], shape (character_count,)."""
+        """Phase 1: time without progress toward the feet [s]; the push-up: time since the shoulders last rose
+        [s]. Shape (character_count,)."""
         self.tuck = wp.zeros(n, dtype=float, device=dev)
         """Phase 0's progress coordinate, shape (character_count,): in the roll (stage 0) the step reached (0 bridge,
         1 leading arm across, 2 leading leg across; from 3, landed face down and braced, counting up [s]); in the

@@ -167,6 +167,10 @@ HK_ARM_EXT0 = wp.constant(0.5)  # the push aims the shoulder this fraction of th
 HK_ARM_EXT = wp.constant(0.97)  # ... and this once the knees are under the hips
 HK_CHEST_UP = wp.constant(0.88)  # stage 1 ends with the shoulders this fraction of the arm up
 HK_CHEST_TIMEOUT = wp.constant(3.5)  # ... or this long after the swing began [s]
+# ... or once the shoulders have not risen for this long, at HK_CHEST_STALL_UP of the arm up or more: short bodies'
+# pushes stop a few cm short of HK_CHEST_UP and then lay still ~1 s until the timeout (prone, seed 600: 5 of 16)
+HK_CHEST_STALL = wp.constant(0.3)  # [s]
+HK_CHEST_STALL_UP = wp.constant(0.75)  # [1]
 # A push-up after a roll, its chest not up this long after it began, ends the attempt [s]. (3.5 s, then 2.5 s in
 # session 14; after the braced landing the push-up rarely raises the chest at all: fallen on four seeds 379/447 at
 # 1.5 s against 362/447 at 2.5 s; at 1.0 s seed 0 gave 88 against 95.)
@@ -200,6 +204,10 @@ TUCK_ARM_EXT = wp.constant(0.944)  # arms straighten to this fraction of their r
 TUCK_LUMBAR = wp.constant(0.63)  # rounded back [rad]
 TUCK_THORAX = wp.constant(0.634)
 TUCK_NECK = wp.constant(-0.3)
+# Phase 2's pelvis rises at this times the rise speed [1] (0.5 until session 16: the legs track 0.8 as well, the
+# 0.5 m rise takes ~1.3 s against ~2.2 s, and fallen on four seeds 387/447 stood, median 5.5-5.8 s, against 379/447
+# and 6.4 s; with the push-up's stall test, HK_CHEST_STALL)
+LIFT_RATE = wp.constant(0.8)
 # Phase 2's CoM servo, integral terms:
 LIFT_KI = wp.constant(1.5)  # pelvis shift rate per metre of CoM error [1/s]
 # ... at most this far [m] (at 6 cm, bodies drifting sideways near the top of the rise held it saturated, the
@@ -870,6 +878,8 @@ def _update_characters(
             # Prone: fix the rise frame and swing both hands beside the shoulders (paper phase 0).
             rise_push_from_roll[c] = int(phase == ROLLING)  # after the roll's landing, not from rest (HK_ROLL_GIVE_UP)
             rise_stage[c] = 1
+            rise_best[c] = 0.0  # stage 1: highest shoulder height so far [m]
+            rise_stall[c] = 0.0  # ... and how long since it last rose [s]
             h = wp.normalize(_horizontal(long_axis) + wp.vec3(1.0e-4, 0.0, 0.0))
             rise_heading[c] = h
             rise_pelvis_cmd[c] = P
@@ -1069,7 +1079,15 @@ def _update_characters(
             # on hands and knees once the arms have pushed the chest up, not only the hips (the hips rise
             # faster than the rate-limited arms straighten: measured, the tuck then started chest down)
             chest_raised = int(sh_z > HK_CHEST_UP * (upper_arm + reach))
-            chest_up = int(chest_raised == 1 or rise_tuck[c] > HK_CHEST_TIMEOUT)
+            if done == 1:
+                if sh_z > rise_best[c] + 0.01:
+                    rise_best[c] = sh_z
+                    rise_stall[c] = 0.0
+                else:
+                    rise_stall[c] = rise_stall[c] + dt
+            # the push can get the shoulders no higher (short arms stop a few cm short of HK_CHEST_UP): tuck from here
+            stalled = int(rise_stall[c] > HK_CHEST_STALL and sh_z > HK_CHEST_STALL_UP * (upper_arm + reach))
+            chest_up = int(chest_raised == 1 or stalled == 1 or rise_tuck[c] > HK_CHEST_TIMEOUT)
             if chest_raised == 0 and rise_tuck[c] > HK_ROLL_GIVE_UP and rise_push_from_roll[c] == 1:
                 # a push-up after a roll that has not raised the chest: rest on the front and start again from
                 # there (tucked from it, the body fell onto its side: CPU soak crowd, 1 of 62 such tucks rose,
@@ -1238,7 +1256,7 @@ def _update_characters(
         behind = int(err_fwd < 0.0 and wp.abs(wp.dot(err, wp.cross(wp.vec3(0.0, 0.0, 1.0), h))) < 0.05)
         if support < -0.01 and (wp.length(err) < 0.09 or (behind == 1 and support < -0.025)):
             # ease into the top so the body arrives at rest over the feet
-            z = wp.min(z_top, z + 0.5 * speed * wp.clamp((z_top - z) / 0.15, 0.2, 1.0) * dt)
+            z = wp.min(z_top, z + LIFT_RATE * speed * wp.clamp((z_top - z) / 0.15, 0.2, 1.0) * dt)
         z = wp.min(z, P[2] + 0.06)  # do not run away from the body
         cmd = wp.vec3(target_xy[0], target_xy[1], z)
         rise_pelvis_cmd[c] = cmd
