@@ -26,6 +26,7 @@ __all__ = [
     "Morphology",
     "SegmentShape",
     "character_layout",
+    "strength_scale",
 ]
 
 
@@ -46,7 +47,7 @@ class Morphology:
     girth_scale: float = 1.0
     """Limb radii and trunk depth/width relative to the table ("heavy" bodies are wider). 0.6–1.8."""
     strength: float = 1.0
-    """Torque limits relative to the mass-scaled nominal human strength. 0.3–3."""
+    """Torque limits relative to the nominal human strength for this mass and height (:func:`strength_scale`). 0.3–3."""
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "height": (0.5, 2.5),
@@ -179,7 +180,8 @@ _JOINTS = {
 DOF_NAMES = tuple(d[0] for b in BODY_NAMES[1:] for d in _JOINTS[b])
 """Actuated DoF order within one character (the free root's 6 DoF come first in newton's layout)."""
 
-# Peak isometric joint torque of a 75 kg adult [N·m] (Anderson et al. 2007, rounded); scaled by mass.
+# Peak isometric joint torque of a 75 kg, 1.75 m adult [N·m] (Anderson et al. 2007, rounded); scaled by
+# strength_scale.
 _NOMINAL_TORQUE = {
     "lumbar": 300.0,
     "thorax": 250.0,
@@ -242,7 +244,7 @@ class CharacterLayout:
     dof_upper: np.ndarray
     """Upper joint limits [rad], shape (dof_count,)."""
     dof_torque_limit: np.ndarray
-    """Peak joint torque [N·m], shape (dof_count,): nominal human strength × mass/75 kg × strength."""
+    """Peak joint torque [N·m], shape (dof_count,): nominal human strength × :func:`strength_scale`."""
     dof_inertia: np.ndarray
     """Effective inertia the DoF drives [kg·m^2], shape (dof_count,): the larger of the subtree below the
     joint and the rest of the body above it, about the joint axis in the rest pose. PD gains scale with it."""
@@ -287,6 +289,19 @@ class CharacterLayout:
             top = max(top, c[2] + ext)
             bottom = min(bottom, c[2] - ext)
         return float(top - bottom)
+
+
+def strength_scale(morph: Morphology) -> float:
+    """Torque limits relative to the nominal 75 kg, 1.75 m adult's [1].
+
+    mass/75 kg × max(height/1.75 m, 1) × strength. The torque that holds a body's weight up at a joint is its
+    weight times a lever that grows with its height, so a body taller than nominal gets limits in proportion to
+    mass × height (the usual normalisation of joint moments): a tall body can do what a nominal one does, in the
+    same poses. A shorter one keeps the mass-scaled limits, which leaves it relatively stronger: scaled down by
+    height as well, short bodies failed more in the tuck and phase 1, whose rise speed, hand offsets and pelvis
+    leads are in metres (fallen, benchmarks/README session 16: 0.8–0.9× heights 54/76 stood against 66/76).
+    """
+    return (morph.mass / 75.0) * max(morph.height / 1.75, 1.0) * morph.strength
 
 
 def character_layout(morph: Morphology) -> CharacterLayout:
@@ -379,7 +394,7 @@ def character_layout(morph: Morphology) -> CharacterLayout:
     dof_axis = np.array([d[2] for d in dofs], dtype=np.float64)
     dof_lower = np.array([d[3] for d in dofs])
     dof_upper = np.array([d[4] for d in dofs])
-    dof_torque = np.array([_NOMINAL_TORQUE[_torque_group(d[1])] for d in dofs]) * (M / 75.0) * morph.strength
+    dof_torque = np.array([_NOMINAL_TORQUE[_torque_group(d[1])] for d in dofs]) * strength_scale(morph)
 
     # Effective inertia about each DoF axis through its joint: point masses at shape centres plus shape
     # inertia would be exact; the point-mass sum with a radius-of-gyration term is ample for gain scaling.

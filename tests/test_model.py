@@ -56,10 +56,14 @@ def test_model_mass_and_inertia_match_shapes():
 
 
 def test_strength_and_gains_scale_with_body():
-    """Torque limits scale with mass; PD stiffness with driven inertia (natural frequency is shared)."""
+    """Torque limits scale with mass (and height above nominal); PD stiffness with driven inertia."""
+    nominal = cr.character_layout(cr.Morphology(mass=75.0))
     small, big = cr.character_layout(BODIES[1]), cr.character_layout(BODIES[2])
-    ratio = big.dof_torque_limit / small.dof_torque_limit
-    np.testing.assert_allclose(ratio, BODIES[2].mass / BODIES[1].mass, rtol=1e-6)
+    # short: mass-scaled only (1.45 m is below the nominal 1.75 m)
+    np.testing.assert_allclose(small.dof_torque_limit / nominal.dof_torque_limit, 48.0 / 75.0, rtol=1e-6)
+    # tall: the limit over the weight's moment (mass x height) is the nominal body's
+    ratio = (big.dof_torque_limit / (95.0 * 2.05)) / (nominal.dof_torque_limit / (75.0 * 1.75))
+    np.testing.assert_allclose(ratio, 1.0, rtol=1e-6)
     from crowdrise.builder import drive_gains
 
     kp_s, _ = drive_gains(small, cr.DriveConfig(), cr.PhysicsConfig().dt)
