@@ -57,13 +57,16 @@ def test_model_mass_and_inertia_match_shapes():
 
 def test_strength_and_gains_scale_with_body():
     """Torque limits scale with mass (and height above nominal); PD stiffness with driven inertia."""
-    nominal = cr.character_layout(cr.Morphology(mass=75.0))
-    small, big = cr.character_layout(BODIES[1]), cr.character_layout(BODIES[2])
-    # short: mass-scaled only (1.45 m is below the nominal 1.75 m)
-    np.testing.assert_allclose(small.dof_torque_limit / nominal.dof_torque_limit, 48.0 / 75.0, rtol=1e-6)
+    ref = cr.Morphology(mass=75.0)  # the nominal strength's body: 75 kg, 1.75 m
+    nominal = cr.character_layout(ref)
+    short, tall = BODIES[1], BODIES[2]
+    small, big = cr.character_layout(short), cr.character_layout(tall)
+    assert short.height < ref.height < tall.height
+    # short: mass-scaled only
+    np.testing.assert_allclose(small.dof_torque_limit / nominal.dof_torque_limit, short.mass / ref.mass, rtol=1e-6)
     # tall: the limit over the weight's moment (mass x height) is the nominal body's
-    ratio = (big.dof_torque_limit / (95.0 * 2.05)) / (nominal.dof_torque_limit / (75.0 * 1.75))
-    np.testing.assert_allclose(ratio, 1.0, rtol=1e-6)
+    per_moment = big.dof_torque_limit / (tall.mass * tall.height)
+    np.testing.assert_allclose(per_moment, nominal.dof_torque_limit / (ref.mass * ref.height), rtol=1e-6)
     from crowdrise.builder import drive_gains
 
     kp_s, _ = drive_gains(small, cr.DriveConfig(), cr.PhysicsConfig().dt)
