@@ -180,8 +180,14 @@ _JOINTS = {
 DOF_NAMES = tuple(d[0] for b in BODY_NAMES[1:] for d in _JOINTS[b])
 """Actuated DoF order within one character (the free root's 6 DoF come first in newton's layout)."""
 
-# Peak isometric joint torque of a 75 kg, 1.75 m adult [N·m] (Anderson et al. 2007, rounded); scaled by
-# strength_scale.
+TORQUE_REFERENCE_MASS = 75.0
+"""Mass of the adult whose joint torques the nominal table holds [kg]. (``Morphology()``'s default body is 70 kg, so
+it has 70/75 of the table's limits.)"""
+TORQUE_REFERENCE_HEIGHT = 1.75
+"""Height of that adult [m]; ``Morphology()``'s default height."""
+
+# Peak isometric joint torque of the reference adult (TORQUE_REFERENCE_MASS, TORQUE_REFERENCE_HEIGHT) [N·m]
+# (Anderson et al. 2007, rounded); scaled by strength_scale.
 _NOMINAL_TORQUE = {
     "lumbar": 300.0,
     "thorax": 250.0,
@@ -301,7 +307,7 @@ def strength_scale(morph: Morphology) -> float:
     height as well, short bodies failed more in the tuck and phase 1, whose rise speed, hand offsets and pelvis
     leads are in metres (fallen, benchmarks/README session 16: 0.8–0.9× heights 54/76 stood against 66/76).
     """
-    return (morph.mass / 75.0) * max(morph.height / 1.75, 1.0) * morph.strength
+    return (morph.mass / TORQUE_REFERENCE_MASS) * max(morph.height / TORQUE_REFERENCE_HEIGHT, 1.0) * morph.strength
 
 
 def character_layout(morph: Morphology) -> CharacterLayout:

@@ -57,7 +57,9 @@ def test_model_mass_and_inertia_match_shapes():
 
 def test_strength_and_gains_scale_with_body():
     """Torque limits scale with mass (and height above nominal); PD stiffness with driven inertia."""
-    ref = cr.Morphology(mass=75.0)  # the nominal strength's body: 75 kg, 1.75 m
+    from crowdrise.humanoid import TORQUE_REFERENCE_HEIGHT, TORQUE_REFERENCE_MASS
+
+    ref = cr.Morphology(mass=TORQUE_REFERENCE_MASS, height=TORQUE_REFERENCE_HEIGHT)  # the torque table's body
     nominal = cr.character_layout(ref)
     short, tall = BODIES[1], BODIES[2]
     small, big = cr.character_layout(short), cr.character_layout(tall)
