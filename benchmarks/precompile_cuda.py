@@ -12,7 +12,7 @@ On the GPU host: copy OUTDIR to ``$WARP_CACHE_PATH/<warp version>/`` and run wit
 "cubin"`` (Warp picks PTX when the driver is at least as new as its NVRTC), so the modules load as "(cached)".
 A module whose source or options differ (another commit, another Warp) gets a new hash and compiles as usual.
 
-Status (2026-12-21): builds 15 modules, 1.1 MB compressed, in ~6 min on 2 cores; not yet loaded on a GPU (no
+Status (2026-12-21): builds 14 modules, 1.1 MB compressed, in ~6 min on 2 cores; not yet loaded on a GPU (no
 device machine could be started in the session that wrote it).
 """
 
