@@ -2,7 +2,8 @@
 
     python benchmarks/rise_success.py --trials 256 --seed 0 --device cpu --out benchmarks/results/rise_cpu.json
 
-Each trial is one character in its own world, body height 0.8–1.2× and mass 0.7–1.4× of nominal, knocked
+Each trial is one character in its own world, body height 0.8–1.2× and mass 0.7–1.4× of nominal (girth, the
+limbs' and trunk's thickness, 1.0 unless ``--girth`` gives a value or a range to draw from), knocked
 down by one of: a push from a random direction, a trip (the foot pulled back under a forward push), a radial
 blast, a drop from a random orientation, or lying prone, supine or on its side. The rise controller is on.
 A trial succeeds when the character *stood up* (pelvis ≥ 0.9 × standing height, torso within 15°, CoM over
@@ -66,19 +67,22 @@ def _track_furthest(
     last_phase[c] = p
 
 
-def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0):
+def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0, girth=(1.0, 1.0)):
     rng = np.random.default_rng(seed)
+    # girth from a stream of its own, so the default (1.0) leaves every other draw, and so every trial, as it was
+    girth_rng = np.random.default_rng([seed, 1])
     builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True)
     records = []
     cols = max(1, int(math.ceil(math.sqrt(trials))))
     for i in range(trials):
         height = NOMINAL.height * rng.uniform(0.8, 1.2)
         mass = NOMINAL.mass * rng.uniform(0.7, 1.4)
-        morph = cr.Morphology(height=height, mass=mass)
+        g = float(girth_rng.uniform(girth[0], girth[1])) if girth[1] > girth[0] else float(girth[0])
+        morph = cr.Morphology(height=height, mass=mass, girth_scale=g)
         pos = (spacing * (i % cols), spacing * (i // cols))
         heading = rng.uniform(-math.pi, math.pi)
         kind = start if start in ("crouch", "phase1") else KINDS[i % len(KINDS)]
-        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
+        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3), "girth": round(g, 4)}
         if kind == "crouch":
             hip = rng.uniform(1.75, 2.0)
             knee = hip - rng.uniform(0.25, 0.35)
@@ -152,14 +156,29 @@ def main():
         default="fallen",
         help="fallen: the whole rise; crouch: phase 2 alone; phase1: from hands-down crouches and folds",
     )
+    ap.add_argument(
+        "--girth",
+        default="1.0",
+        metavar="G|LO,HI",
+        help="limb and trunk thickness scale (Morphology.girth_scale): one value, or a range drawn uniformly per "
+        "trial (the scenes draw 0.85,1.25); default 1.0",
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.trials < 1:
         ap.error("--trials must be >= 1")
+    lo, hi = cr.Morphology.RANGES["girth_scale"]
+    try:
+        girth = tuple(float(x) for x in args.girth.split(","))
+        girth = girth * 2 if len(girth) == 1 else girth
+        if len(girth) != 2 or not (lo <= girth[0] <= girth[1] <= hi):
+            raise ValueError
+    except ValueError:
+        ap.error(f"--girth {args.girth!r}: one value or LO,HI with {lo} <= LO <= HI <= {hi}")
     wp.config.log_level = wp.LOG_WARNING
     device = wp.get_device(args.device)
     t0 = time.perf_counter()
-    model, records = build(args.trials, args.seed, args.device, args.start)
+    model, records = build(args.trials, args.seed, args.device, args.start, girth=girth)
     build_s = time.perf_counter() - t0
     sim = cr.CrowdSimulator(model)
     n = model.character_count
@@ -217,7 +236,7 @@ def main():
     bal = np.array([r["balanced_time"] for r in valid])
     slip = np.array([r["support_slip"] for r in valid])
     summary = {
-        **result_header("rise_success", device, model, args.seconds, args.seed, start=args.start),
+        **result_header("rise_success", device, model, args.seconds, args.seed, start=args.start, girth=list(girth)),
         "trials": len(records),
         "valid_trials": len(valid),
         "success_rate": len(successes) / max(1, len(valid)),
