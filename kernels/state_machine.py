@@ -196,6 +196,12 @@ TUCK_KNEEL_HIP = wp.constant(1.435)  # kneeling leg: hip flexion [rad]
 TUCK_KNEEL_KNEE = wp.constant(1.836)  # ... knee [rad]
 TUCK_UP_HIP = wp.constant(2.109)  # knee up and folded: hip [rad]
 TUCK_UP_KNEE = wp.constant(2.514)  # ... knee [rad]
+# The folded knee comes up under the trunk only so far before the thigh meets the belly: a thick thigh or trunk
+# (girth) stops it sooner, and a hip driven on past that pries the trunk up and back off the hands (measured on
+# prone bodies of girth 1.2: 6/16 stood at TUCK_UP_HIP, 14/16 at 1.9 rad). The hip's fold is cut by this gain per
+# unit of (thigh radius + abdomen half-depth) / thigh length above the nominal body's.
+TUCK_UP_HIP_GIRTH = wp.constant(2.8)  # [rad]
+TUCK_CLEAR_NOMINAL = wp.constant(0.376)  # (0.037 + 0.055) / 0.245 = 0.3755 of the nominal body, rounded up [1]
 TUCK_UP_ABDUCT = wp.constant(0.13)  # ... extra hip abduction (the knee passes outside the trunk) [rad]
 TUCK_DOWN_HIP = wp.constant(1.975)  # foot down under the body: hip [rad]
 TUCK_DOWN_KNEE = wp.constant(1.958)  # ... knee [rad]
@@ -972,14 +978,14 @@ def _update_characters(
             tk = wp.min(TUCK_TIME, tk + (1.0 + fast) * dt)
             rise_tuck[c] = tk
             left_down = float(0.0)
+            clear = (body_half_extent[c, THIGH_L][0] + body_half_extent[c, ABDOMEN][0]) / thigh
+            up_hip = TUCK_UP_HIP - TUCK_UP_HIP_GIRTH * wp.max(clear - TUCK_CLEAR_NOMINAL, 0.0)
             for i in range(2):
                 k0 = HIP_L + 7 * i
                 t_leg = tk - TUCK_T0 - float(1 - i) * TUCK_GAP  # the right leg (i = 1) first
                 l_up = smoothstep(t_leg / TUCK_SWING)  # knee up and folded under
                 l_down = smoothstep((t_leg - TUCK_SWING) / TUCK_SWING)  # foot forward and down, flat
-                desired[k0 + 0] = (
-                    TUCK_KNEEL_HIP + (TUCK_UP_HIP - TUCK_KNEEL_HIP) * l_up + (TUCK_DOWN_HIP - TUCK_UP_HIP) * l_down
-                )
+                desired[k0 + 0] = TUCK_KNEEL_HIP + (up_hip - TUCK_KNEEL_HIP) * l_up + (TUCK_DOWN_HIP - up_hip) * l_down
                 desired[k0 + 1] = 0.12 + TUCK_UP_ABDUCT * l_up - 0.05 * l_down
                 desired[k0 + 3] = (
                     TUCK_KNEEL_KNEE + (TUCK_UP_KNEE - TUCK_KNEEL_KNEE) * l_up + (TUCK_DOWN_KNEE - TUCK_UP_KNEE) * l_down

@@ -347,3 +347,32 @@ def test_the_push_up_ends_on_hands_and_knees_with_the_chest_up():
     for c, (shoulder_z, head_z) in at_tuck.items():
         assert shoulder_z >= 0.6 * arm[c], f"character {c}: shoulders {shoulder_z:.2f} m up at the tuck"
         assert head_z >= 0.3, f"character {c}: head {head_z:.2f} m up at the tuck"
+
+
+def test_a_thick_bodied_prone_character_tucks_its_feet_under_and_reaches_phase_2():
+    """A thick thigh and trunk (girth 1.2) meet sooner as the knee folds up under the body: driven on to the
+    nominal body's hip fold, the thigh pried the trunk up and back off the hands and the body fell over backwards
+    from the tuck (rise_success prone, girth 1.2: 6/16 stood). The tuck's hip fold is cut by the body's own
+    thigh-to-belly clearance, so these (nominal to 1.1x height) reach phase 2 from the tuck without falling.
+    (Short thick bodies still fail more: one of 0.9x height tucked and collapsed in this set-up.)"""
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=1, rise=True)
+    for k in range(3):
+        morph = cr.Morphology(height=1.75 * (1.0 + 0.05 * k), mass=70.0 + 10.0 * k, girth_scale=1.2)
+        builder.add_character(
+            morph, position=(3.0 * k, 0.0), heading=0.7 * k, drop_height=0.05, lying="prone", seed=10 + k
+        )
+    model = builder.finalize(device="cpu")
+    sim = cr.CrowdSimulator(model)
+    tucked, lifted = set(), set()
+    for _ in range(int(8.0 * model.physics_config.fps)):
+        sim.step_frame()
+        stage, phase = sim.state.rise.stage.numpy(), sim.phases()
+        for c in range(3):
+            if phase[c] == cr.RisePhase.ROLLING and stage[c] == 2:
+                tucked.add(c)
+            if c in tucked and phase[c] == cr.RisePhase.LIFTING:
+                lifted.add(c)
+            assert not (c in tucked and c not in lifted and phase[c] == cr.RisePhase.FALLING), f"{c} fell from the tuck"
+        if len(lifted) == 3:
+            break
+    assert lifted == {0, 1, 2}, f"tucked {sorted(tucked)}, reached phase 2 {sorted(lifted)}"
