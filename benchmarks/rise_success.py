@@ -18,6 +18,7 @@ Prints flat ``name.metric value`` lines and writes a JSON file with the summary 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import platform
@@ -144,6 +145,19 @@ def print_phase_counts(sim: cr.CrowdSimulator):
     print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
 
 
+def _by_girth(valid: list[dict], girth: tuple[float, float], bins: int = 4) -> dict:
+    """Success rate per girth bin (four equal bins over the drawn range; empty without a range)."""
+    if girth[1] <= girth[0]:
+        return {}
+    edges = np.linspace(girth[0], girth[1], bins + 1)
+    out = {}
+    for lo, hi in itertools.pairwise(edges):
+        rows = [r for r in valid if lo <= r["girth"] < hi or (hi == edges[-1] and r["girth"] == hi)]
+        if rows:
+            out[f"{lo:.3f}-{hi:.3f}"] = float(np.mean([r["success"] for r in rows]))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=256)
@@ -249,6 +263,8 @@ def main():
             k: float(np.mean([r["success"] for r in valid if r["kind"] == k]))
             for k in sorted({r["kind"] for r in valid})
         },
+        # with a girth range: success in four equal girth bins ("lo-hi" keys), to show which bodies fail
+        "success_by_girth": _by_girth(valid, girth),
         # the funnel: fraction of valid trials whose rise got at least this far
         "reached": {
             step: float(np.mean([STEPS.index(r["furthest_step"]) >= k for r in valid])) if valid else 0.0

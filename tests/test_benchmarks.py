@@ -43,6 +43,8 @@ def test_rise_success_interface(tmp_path):
             "crouch",
             "--seconds",
             "1.0",
+            "--girth",
+            "0.9,1.1",
         ],
         tmp_path / "rise.json",
     )
@@ -59,6 +61,8 @@ def test_rise_success_interface(tmp_path):
         assert key in data, key
     assert data["trials"] == 2 and len(data["records"]) == 2
     assert all("furthest_step" in r and "success" in r for r in data["records"])
+    assert all(0.9 <= r["girth"] <= 1.1 for r in data["records"]) and data["girth"] == [0.9, 1.1]
+    assert data["success_by_girth"] and all(k.count("-") == 1 for k in data["success_by_girth"])
     assert "rise.success_rate " in stdout
 
 
