@@ -357,8 +357,8 @@ def _print_summary(model, metrics, final_phase, wall, sim_wall, frames, written)
         print(f"  {k:<{width}}  {v}")
     if not getattr(model, "rise_enabled", False) and stood == 0:
         print(
-            "\n  note: the rise controller has not landed yet; this run simulates the fall and the settle only, "
-            "so no character stood back up."
+            "\n  note: this scene runs with the rise controller off (it is partly working: see the README's status), "
+            "so no character stood back up; `rise = true` under [characters] in a copy of the scene turns it on."
         )
     return 0
 
