@@ -15,7 +15,7 @@ import warp as wp
 
 import crowdrise as cr
 from crowdrise.kernels import apply_events, update_characters
-from crowdrise.kernels.state_machine import ROLL_LAND_MAX, ROLL_LAND_MIN, ROLL_LANDED
+from crowdrise.kernels.state_machine import ROLL_LAND_MAX, ROLL_LAND_MIN, ROLL_LANDED, TUCK_CLEAR_NOMINAL
 
 SIZES = (0.85, 1.0, 1.15)
 CROUCH = {
@@ -376,3 +376,17 @@ def test_a_thick_bodied_prone_character_tucks_its_feet_under_and_reaches_phase_2
         if len(lifted) == 3:
             break
     assert lifted == {0, 1, 2}, f"tucked {sorted(tucked)}, reached phase 2 {sorted(lifted)}"
+
+
+@pytest.mark.parametrize("height", [1.4, 1.75, 2.1])
+def test_the_tucks_nominal_clearance_matches_the_nominal_body(height):
+    """TUCK_CLEAR_NOMINAL copies the humanoid's proportions ((thigh radius + abdomen half-depth) / thigh length of a
+    girth-1.0 body): it must sit just above that body's own ratio, at any height, so girth 1.0 gets no hip cut and
+    the cut starts right above it. Fails if the humanoid's proportions change without the constant."""
+    from crowdrise.humanoid import BODY_NAMES, character_layout
+
+    layout = character_layout(cr.Morphology(height=height))
+    thigh = layout.shapes[BODY_NAMES.index("thigh_l")].size[0]
+    abdomen = layout.shapes[BODY_NAMES.index("abdomen")].size[0]
+    clear = (thigh + abdomen) / layout.limb_lengths["thigh"]
+    assert clear <= TUCK_CLEAR_NOMINAL < clear + 1.0e-3
