@@ -3,7 +3,8 @@
     python benchmarks/rise_success.py --trials 256 --seed 0 --device cpu --out benchmarks/results/rise_cpu.json
 
 Each trial is one character in its own world, body height 0.8–1.2× and mass 0.7–1.4× of nominal (girth, the
-limbs' and trunk's thickness, 1.0 unless ``--girth`` gives a value or a range to draw from), knocked
+limbs' and trunk's thickness, and the arms' and legs' length scales 1.0 unless ``--girth``, ``--arm-scale`` or
+``--leg-scale`` gives a value or a range to draw from; the scenes draw 0.85–1.25, 0.95–1.05, 0.95–1.05), knocked
 down by one of: a push from a random direction, a trip (the foot pulled back under a forward push), a radial
 blast, a drop from a random orientation, or lying prone, supine or on its side. The rise controller is on.
 A trial succeeds when the character *stood up* (pelvis ≥ 0.9 × standing height, torso within 15°, CoM over
@@ -68,22 +69,38 @@ def _track_furthest(
     last_phase[c] = p
 
 
-def build(trials: int, seed: int, device: str, start: str, spacing: float = 4.0, girth=(1.0, 1.0)):
+def build(
+    trials: int,
+    seed: int,
+    device: str,
+    start: str,
+    spacing: float = 4.0,
+    girth=(1.0, 1.0),
+    arm_scale=(1.0, 1.0),
+    leg_scale=(1.0, 1.0),
+):
     rng = np.random.default_rng(seed)
-    # girth from a stream of its own, so the default (1.0) leaves every other draw, and so every trial, as it was
-    girth_rng = np.random.default_rng([seed, 1])
+    # each proportion from a stream of its own, so its default (1.0) leaves every other draw, and so every trial,
+    # as it was
+    proportions = {"girth_scale": girth, "arm_scale": arm_scale, "leg_scale": leg_scale}
+    streams = {k: np.random.default_rng([seed, j + 1]) for j, k in enumerate(proportions)}
     builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True)
     records = []
     cols = max(1, int(math.ceil(math.sqrt(trials))))
     for i in range(trials):
         height = NOMINAL.height * rng.uniform(0.8, 1.2)
         mass = NOMINAL.mass * rng.uniform(0.7, 1.4)
-        g = float(girth_rng.uniform(girth[0], girth[1])) if girth[1] > girth[0] else float(girth[0])
-        morph = cr.Morphology(height=height, mass=mass, girth_scale=g)
+        scales = {k: float(streams[k].uniform(lo, hi)) if hi > lo else float(lo) for k, (lo, hi) in proportions.items()}
+        morph = cr.Morphology(height=height, mass=mass, **scales)
         pos = (spacing * (i % cols), spacing * (i // cols))
         heading = rng.uniform(-math.pi, math.pi)
         kind = start if start in ("crouch", "phase1") else KINDS[i % len(KINDS)]
-        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3), "girth": round(g, 4)}
+        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
+        rec.update(
+            girth=round(scales["girth_scale"], 4),
+            arm_scale=round(scales["arm_scale"], 4),
+            leg_scale=round(scales["leg_scale"], 4),
+        )
         if kind == "crouch":
             hip = rng.uniform(1.75, 2.0)
             knee = hip - rng.uniform(0.25, 0.35)
@@ -145,14 +162,14 @@ def print_phase_counts(sim: cr.CrowdSimulator):
     print(f"# t={sim.time:5.1f}s " + " ".join(f"{k}={v}" for k, v in counts.items() if v), flush=True)
 
 
-def _by_girth(valid: list[dict], girth: tuple[float, float], bins: int = 4) -> dict:
-    """Success rate per girth bin (four equal bins over the drawn range; empty without a range)."""
-    if girth[1] <= girth[0]:
+def _by_bin(valid: list[dict], key: str, span: tuple[float, float], bins: int = 4) -> dict:
+    """Success rate per bin of record ``key`` (four equal bins over the drawn range; empty without a range)."""
+    if span[1] <= span[0]:
         return {}
-    edges = np.linspace(girth[0], girth[1], bins + 1)
+    edges = np.linspace(span[0], span[1], bins + 1)
     out = {}
     for lo, hi in itertools.pairwise(edges):
-        rows = [r for r in valid if lo <= r["girth"] < hi or (hi == edges[-1] and r["girth"] == hi)]
+        rows = [r for r in valid if lo <= r[key] < hi or (hi == edges[-1] and r[key] == hi)]
         if rows:
             out[f"{lo:.3f}-{hi:.3f}"] = float(np.mean([r["success"] for r in rows]))
     return out
@@ -170,29 +187,41 @@ def main():
         default="fallen",
         help="fallen: the whole rise; crouch: phase 2 alone; phase1: from hands-down crouches and folds",
     )
-    ap.add_argument(
-        "--girth",
-        default="1.0",
-        metavar="G|LO,HI",
-        help="limb and trunk thickness scale (Morphology.girth_scale): one value, or a range drawn uniformly per "
-        "trial (the scenes draw 0.85,1.25); default 1.0",
-    )
+    for flag, field, what, scenes in (
+        ("--girth", "girth_scale", "limb and trunk thickness scale", "0.85,1.25"),
+        ("--arm-scale", "arm_scale", "arm length scale", "0.95,1.05"),
+        ("--leg-scale", "leg_scale", "leg length scale", "0.95,1.05"),
+    ):
+        ap.add_argument(
+            flag,
+            default="1.0",
+            metavar="S|LO,HI",
+            help=f"{what} (Morphology.{field}): one value, or a range drawn uniformly per trial (the scenes draw "
+            f"{scenes}); default 1.0",
+        )
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.trials < 1:
         ap.error("--trials must be >= 1")
-    lo, hi = cr.Morphology.RANGES["girth_scale"]
-    try:
-        girth = tuple(float(x) for x in args.girth.split(","))
-        girth = girth * 2 if len(girth) == 1 else girth
-        if len(girth) != 2 or not (lo <= girth[0] <= girth[1] <= hi):
-            raise ValueError
-    except ValueError:
-        ap.error(f"--girth {args.girth!r}: one value or LO,HI with {lo} <= LO <= HI <= {hi}")
+    spans = {}
+    for flag, field in (("--girth", "girth_scale"), ("--arm-scale", "arm_scale"), ("--leg-scale", "leg_scale")):
+        text = getattr(args, flag[2:].replace("-", "_"))
+        lo, hi = cr.Morphology.RANGES[field]
+        try:
+            span = tuple(float(x) for x in text.split(","))
+            span = span * 2 if len(span) == 1 else span
+            if len(span) != 2 or not (lo <= span[0] <= span[1] <= hi):
+                raise ValueError
+        except ValueError:
+            ap.error(f"{flag} {text!r}: one value or LO,HI with {lo} <= LO <= HI <= {hi}")
+        spans[field] = span
+    girth, arm_scale, leg_scale = spans["girth_scale"], spans["arm_scale"], spans["leg_scale"]
     wp.config.log_level = wp.LOG_WARNING
     device = wp.get_device(args.device)
     t0 = time.perf_counter()
-    model, records = build(args.trials, args.seed, args.device, args.start, girth=girth)
+    model, records = build(
+        args.trials, args.seed, args.device, args.start, girth=girth, arm_scale=arm_scale, leg_scale=leg_scale
+    )
     build_s = time.perf_counter() - t0
     sim = cr.CrowdSimulator(model)
     n = model.character_count
@@ -251,6 +280,8 @@ def main():
     slip = np.array([r["support_slip"] for r in valid])
     summary = {
         **result_header("rise_success", device, model, args.seconds, args.seed, start=args.start, girth=list(girth)),
+        "arm_scale": list(arm_scale),
+        "leg_scale": list(leg_scale),
         "trials": len(records),
         "valid_trials": len(valid),
         "success_rate": len(successes) / max(1, len(valid)),
@@ -263,8 +294,10 @@ def main():
             k: float(np.mean([r["success"] for r in valid if r["kind"] == k]))
             for k in sorted({r["kind"] for r in valid})
         },
-        # with a girth range: success in four equal girth bins ("lo-hi" keys), to show which bodies fail
-        "success_by_girth": _by_girth(valid, girth),
+        # with a drawn range: success in four equal bins of it ("lo-hi" keys), to show which bodies fail
+        "success_by_girth": _by_bin(valid, "girth", girth),
+        "success_by_arm_scale": _by_bin(valid, "arm_scale", arm_scale),
+        "success_by_leg_scale": _by_bin(valid, "leg_scale", leg_scale),
         # the funnel: fraction of valid trials whose rise got at least this far
         "reached": {
             step: float(np.mean([STEPS.index(r["furthest_step"]) >= k for r in valid])) if valid else 0.0

@@ -45,6 +45,10 @@ def test_rise_success_interface(tmp_path):
             "1.0",
             "--girth",
             "0.9,1.1",
+            "--arm-scale",
+            "0.95,1.05",
+            "--leg-scale",
+            "1.02",
         ],
         tmp_path / "rise.json",
     )
@@ -63,6 +67,8 @@ def test_rise_success_interface(tmp_path):
     assert all("furthest_step" in r and "success" in r for r in data["records"])
     assert all(0.9 <= r["girth"] <= 1.1 for r in data["records"]) and data["girth"] == [0.9, 1.1]
     assert data["success_by_girth"] and all(k.count("-") == 1 for k in data["success_by_girth"])
+    assert all(0.95 <= r["arm_scale"] <= 1.05 and r["leg_scale"] == 1.02 for r in data["records"])
+    assert data["arm_scale"] == [0.95, 1.05] and data["success_by_arm_scale"] and data["success_by_leg_scale"] == {}
     assert "rise.success_rate " in stdout
 
 
