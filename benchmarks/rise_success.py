@@ -69,6 +69,16 @@ def _track_furthest(
     last_phase[c] = p
 
 
+# Body proportions a trial may draw: record / JSON key (also build()'s keyword and, dashed, the flag), the
+# Morphology field, what it scales, and the range the scenes draw. Each has a random stream of its own (the
+# table's order numbers them), so its default (1.0) leaves every other draw, and so every trial, as it was.
+PROPORTIONS = (
+    ("girth", "girth_scale", "limb and trunk thickness scale", "0.85,1.25"),
+    ("arm_scale", "arm_scale", "arm length scale", "0.95,1.05"),
+    ("leg_scale", "leg_scale", "leg length scale", "0.95,1.05"),
+)
+
+
 def build(
     trials: int,
     seed: int,
@@ -80,27 +90,21 @@ def build(
     leg_scale=(1.0, 1.0),
 ):
     rng = np.random.default_rng(seed)
-    # each proportion from a stream of its own, so its default (1.0) leaves every other draw, and so every trial,
-    # as it was
-    proportions = {"girth_scale": girth, "arm_scale": arm_scale, "leg_scale": leg_scale}
-    streams = {k: np.random.default_rng([seed, j + 1]) for j, k in enumerate(proportions)}
+    spans = {"girth": girth, "arm_scale": arm_scale, "leg_scale": leg_scale}
+    streams = {key: np.random.default_rng([seed, j + 1]) for j, (key, *_) in enumerate(PROPORTIONS)}
     builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True)
     records = []
     cols = max(1, int(math.ceil(math.sqrt(trials))))
     for i in range(trials):
         height = NOMINAL.height * rng.uniform(0.8, 1.2)
         mass = NOMINAL.mass * rng.uniform(0.7, 1.4)
-        scales = {k: float(streams[k].uniform(lo, hi)) if hi > lo else float(lo) for k, (lo, hi) in proportions.items()}
-        morph = cr.Morphology(height=height, mass=mass, **scales)
+        scales = {key: float(streams[key].uniform(lo, hi)) if hi > lo else float(lo) for key, (lo, hi) in spans.items()}
+        morph = cr.Morphology(height=height, mass=mass, **{field: scales[key] for key, field, *_ in PROPORTIONS})
         pos = (spacing * (i % cols), spacing * (i // cols))
         heading = rng.uniform(-math.pi, math.pi)
         kind = start if start in ("crouch", "phase1") else KINDS[i % len(KINDS)]
         rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
-        rec.update(
-            girth=round(scales["girth_scale"], 4),
-            arm_scale=round(scales["arm_scale"], 4),
-            leg_scale=round(scales["leg_scale"], 4),
-        )
+        rec.update({key: round(v, 4) for key, v in scales.items()})
         if kind == "crouch":
             hip = rng.uniform(1.75, 2.0)
             knee = hip - rng.uniform(0.25, 0.35)
@@ -187,13 +191,9 @@ def main():
         default="fallen",
         help="fallen: the whole rise; crouch: phase 2 alone; phase1: from hands-down crouches and folds",
     )
-    for flag, field, what, scenes in (
-        ("--girth", "girth_scale", "limb and trunk thickness scale", "0.85,1.25"),
-        ("--arm-scale", "arm_scale", "arm length scale", "0.95,1.05"),
-        ("--leg-scale", "leg_scale", "leg length scale", "0.95,1.05"),
-    ):
+    for key, field, what, scenes in PROPORTIONS:
         ap.add_argument(
-            flag,
+            "--" + key.replace("_", "-"),
             default="1.0",
             metavar="S|LO,HI",
             help=f"{what} (Morphology.{field}): one value, or a range drawn uniformly per trial (the scenes draw "
@@ -204,8 +204,8 @@ def main():
     if args.trials < 1:
         ap.error("--trials must be >= 1")
     spans = {}
-    for flag, field in (("--girth", "girth_scale"), ("--arm-scale", "arm_scale"), ("--leg-scale", "leg_scale")):
-        text = getattr(args, flag[2:].replace("-", "_"))
+    for key, field, *_ in PROPORTIONS:
+        flag, text = "--" + key.replace("_", "-"), getattr(args, key)
         lo, hi = cr.Morphology.RANGES[field]
         try:
             span = tuple(float(x) for x in text.split(","))
@@ -214,14 +214,11 @@ def main():
                 raise ValueError
         except ValueError:
             ap.error(f"{flag} {text!r}: one value or LO,HI with {lo} <= LO <= HI <= {hi}")
-        spans[field] = span
-    girth, arm_scale, leg_scale = spans["girth_scale"], spans["arm_scale"], spans["leg_scale"]
+        spans[key] = span
     wp.config.log_level = wp.LOG_WARNING
     device = wp.get_device(args.device)
     t0 = time.perf_counter()
-    model, records = build(
-        args.trials, args.seed, args.device, args.start, girth=girth, arm_scale=arm_scale, leg_scale=leg_scale
-    )
+    model, records = build(args.trials, args.seed, args.device, args.start, **spans)
     build_s = time.perf_counter() - t0
     sim = cr.CrowdSimulator(model)
     n = model.character_count
@@ -279,9 +276,11 @@ def main():
     bal = np.array([r["balanced_time"] for r in valid])
     slip = np.array([r["support_slip"] for r in valid])
     summary = {
-        **result_header("rise_success", device, model, args.seconds, args.seed, start=args.start, girth=list(girth)),
-        "arm_scale": list(arm_scale),
-        "leg_scale": list(leg_scale),
+        **result_header(
+            "rise_success", device, model, args.seconds, args.seed, start=args.start, girth=list(spans["girth"])
+        ),
+        "arm_scale": list(spans["arm_scale"]),
+        "leg_scale": list(spans["leg_scale"]),
         "trials": len(records),
         "valid_trials": len(valid),
         "success_rate": len(successes) / max(1, len(valid)),
@@ -295,9 +294,7 @@ def main():
             for k in sorted({r["kind"] for r in valid})
         },
         # with a drawn range: success in four equal bins of it ("lo-hi" keys), to show which bodies fail
-        "success_by_girth": _by_bin(valid, "girth", girth),
-        "success_by_arm_scale": _by_bin(valid, "arm_scale", arm_scale),
-        "success_by_leg_scale": _by_bin(valid, "leg_scale", leg_scale),
+        **{f"success_by_{key}": _by_bin(valid, key, span) for key, span in spans.items()},
         # the funnel: fraction of valid trials whose rise got at least this far
         "reached": {
             step: float(np.mean([STEPS.index(r["furthest_step"]) >= k for r in valid])) if valid else 0.0
