@@ -277,10 +277,14 @@ def main():
     slip = np.array([r["support_slip"] for r in valid])
     summary = {
         **result_header(
-            "rise_success", device, model, args.seconds, args.seed, start=args.start, girth=list(spans["girth"])
+            "rise_success",
+            device,
+            model,
+            args.seconds,
+            args.seed,
+            start=args.start,
+            **{key: list(span) for key, span in spans.items()},
         ),
-        "arm_scale": list(spans["arm_scale"]),
-        "leg_scale": list(spans["leg_scale"]),
         "trials": len(records),
         "valid_trials": len(valid),
         "success_rate": len(successes) / max(1, len(valid)),
