@@ -29,26 +29,23 @@ import numpy as np
 import warp as wp
 
 import crowdrise as cr
+from crowdrise.kernels.phases import on_feet
+from crowdrise.phases import STANDING_PHASES
 from crowdrise.scene import crouch_pose
 
 KINDS = ("push", "trip", "blast", "drop", "prone", "supine", "side")
 NOMINAL = cr.Morphology()
 STEPS = ("none", "roll", "push_up", "tuck", "phase1", "phase2", "stood_up")
-"""How far a rise got (furthest step of any attempt): phase 0's roll to the front (ROLLING stage 0), its push-up
-onto hands and knees (stage 1), its tuck of the feet under the body (stage 2), phase 1 (CRAWLING), phase 2
+"""How far a rise got (furthest step of any attempt): phase 0's roll to the front (ROLLING, ROLL_LANDING), its
+push-up onto hands and knees (PUSH_UP), its tuck of the feet under the body (TUCK), phase 1 (CRAWLING), phase 2
 (LIFTING), standing after phase 2."""
 
-ROLLING = wp.constant(int(cr.RisePhase.ROLLING))
-CRAWLING = wp.constant(int(cr.RisePhase.CRAWLING))
-LIFTING = wp.constant(int(cr.RisePhase.LIFTING))
-STANDING = wp.constant(int(cr.RisePhase.STANDING))
 
 
 @wp.kernel
 def _track_furthest(
     # State in:
     phase_in: wp.array[wp.int32],
-    stage_in: wp.array[wp.int32],
     # Tracker (in place):
     last_phase: wp.array[wp.int32],
     furthest: wp.array[wp.int32],
@@ -57,13 +54,17 @@ def _track_furthest(
     c = wp.tid()
     p = phase_in[c]
     step = int(0)
-    if p == ROLLING:
-        step = 1 + wp.min(stage_in[c], 2)
-    elif p == CRAWLING:
+    if p == cr.RisePhase.ROLLING or p == cr.RisePhase.ROLL_LANDING:
+        step = 1
+    elif p == cr.RisePhase.PUSH_UP:
+        step = 2
+    elif p == cr.RisePhase.TUCK:
+        step = 3
+    elif p == cr.RisePhase.CRAWLING:
         step = 4
-    elif p == LIFTING:
+    elif p == cr.RisePhase.LIFTING:
         step = 5
-    elif p == STANDING and last_phase[c] == LIFTING:
+    elif on_feet(p) == 1 and last_phase[c] == cr.RisePhase.LIFTING:
         step = 6
     furthest[c] = wp.max(furthest[c], step)
     last_phase[c] = p
@@ -232,13 +233,13 @@ def main():
         wp.launch(
             _track_furthest,
             dim=n,
-            inputs=[sim.state.phase, sim.state.rise.stage],
+            inputs=[sim.state.phase],
             outputs=[last_phase, furthest],
             device=model.device,
         )
         if args.start != "fallen":
             ph = sim.phases()
-            hit = (ph == int(cr.RisePhase.STANDING)) & (first_standing < 0)
+            hit = np.isin(ph, STANDING_PHASES) & (first_standing < 0)
             first_standing[hit] = sim.time
         if f % max(1, frames // 10) == 0:
             print_phase_counts(sim)
@@ -253,10 +254,11 @@ def main():
         row = {k: float(np.round(v[i], 4)) for k, v in m.items()}
         rec.update(row)
         rec["final_phase"] = cr.RisePhase(int(phases[i])).name
+        on_feet_now = phases[i] in STANDING_PHASES
         rec["furthest_step"] = STEPS[int(reached[i])]
         rec["final_pelvis_ratio"] = round(float(pelvis[i] / stand_h[i]), 4)
         if args.start != "fallen":
-            ok = rec["final_phase"] == "STANDING" and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
+            ok = on_feet_now and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
             tts = float(first_standing[i]) if ok else None
         else:
             fell = m["time_fallen"][i] >= 0.0

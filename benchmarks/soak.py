@@ -30,13 +30,12 @@ from throughput import device_name, gpu_memory_mb, host_memory_mb  # same probes
 
 import crowdrise as cr
 from crowdrise.humanoid import BODY_NAMES, DOF_NAMES
+from crowdrise.kernels.phases import in_rise, on_feet
 from crowdrise.model import RisePhase
+from crowdrise.phases import RISE_PHASES, STANDING_PHASES
 from crowdrise.scene import crouch_pose
 
-STANDING = wp.constant(int(RisePhase.STANDING))
 FALLING = wp.constant(int(RisePhase.FALLING))
-ROLLING = wp.constant(int(RisePhase.ROLLING))
-LIFTING = wp.constant(int(RisePhase.LIFTING))
 QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))
 STANDING_KEPT = 0.8  # share of the first minute's standing fraction the last minute must keep [1]
 
@@ -109,8 +108,8 @@ def _count_transitions(
     quarantine_int: wp.array2d[wp.int32],
     quarantine_float: wp.array2d[float],
 ):
-    """Per character: falls (entering FALLING), rises (entering STANDING from any other phase), rise attempts
-    (entering ROLLING/CRAWLING/LIFTING from outside them) and the phase it was in when it was quarantined (-1:
+    """Per character: falls (entering FALLING), rises (getting on its feet, STANDING or RISEN, from any other
+    phase), rise attempts (entering a rise phase from outside them) and the phase it was in when it was quarantined (-1:
     never). One launch per frame, no host sync."""
     c = wp.tid()
     p = phase_in[c]
@@ -118,9 +117,9 @@ def _count_transitions(
     if q >= 0:
         if p == FALLING and q != FALLING:
             fall_count[c] = fall_count[c] + 1
-        if p == STANDING and q != STANDING:
+        if on_feet(p) == 1 and on_feet(q) == 0:
             rise_count[c] = rise_count[c] + 1
-        if p >= ROLLING and p <= LIFTING and not (q >= ROLLING and q <= LIFTING):
+        if in_rise(p) == 1 and in_rise(q) == 0:
             rising_count[c] = rising_count[c] + 1
         if p == QUARANTINED and q != QUARANTINED:
             quarantined_from[c] = q
@@ -270,9 +269,9 @@ def main():
                 "rise_rate": rises / falls if falls else None,
                 "non_finite": int((~finite).sum()),
                 "quarantined": counts["QUARANTINED"],
-                "standing": counts["STANDING"],
+                "standing": sum(counts[p.name] for p in STANDING_PHASES),
                 "down": counts["SETTLING"] + counts["RESTING"] + counts["FALLING"],
-                "rising": counts["ROLLING"] + counts["CRAWLING"] + counts["LIFTING"],
+                "rising": sum(counts[p.name] for p in RISE_PHASES),
                 "phases": counts,
                 "host_rss_mb": host_now,
                 "host_peak_mb": host_peak,

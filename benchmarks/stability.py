@@ -80,7 +80,7 @@ def main():
     for f in range(frames):
         sim.step_frame()
         # host read-back each frame: a probe, not a throughput measurement
-        rolled |= sim.phases() == int(cr.RisePhase.ROLLING)
+        rolled |= np.isin(sim.phases(), list(cr.PAPER_PHASE))
         if f % max(1, frames // 5) == 0:
             print_phase_counts(sim)
     wall = time.perf_counter() - t0

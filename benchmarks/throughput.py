@@ -47,6 +47,7 @@ import numpy as np
 import warp as wp
 
 import crowdrise as cr
+from crowdrise.kernels.phases import in_rise, on_feet
 from crowdrise.scene import crouch_pose
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -60,10 +61,7 @@ PUSH_TIME = 2.2
 PUSH_FORCE = 700.0
 """Chest push on every character at ``PUSH_TIME`` [N], for 0.2 s."""
 
-STANDING = wp.constant(int(cr.RisePhase.STANDING))
 FALLING = wp.constant(int(cr.RisePhase.FALLING))
-ROLLING = wp.constant(int(cr.RisePhase.ROLLING))
-LIFTING = wp.constant(int(cr.RisePhase.LIFTING))
 QUARANTINED = int(cr.RisePhase.QUARANTINED)
 
 
@@ -83,16 +81,16 @@ def _track_phases(
     q = last_phase[c]
     if p == FALLING and q != FALLING and q >= 0:
         fell[c] = 1
-    if p >= ROLLING and p <= LIFTING:
+    if in_rise(p) == 1:
         seen_rising[c] = 1
-    if p == STANDING and q != STANDING and seen_rising[c] == 1:
+    if on_feet(p) == 1 and on_feet(q) == 0 and seen_rising[c] == 1:
         stood[c] = 1
     last_phase[c] = p
 
 
 class PhaseTracker:
-    """Counts, on the device, the characters that entered FALLING and those that reached STANDING from a rise
-    phase (ROLLING, CRAWLING, LIFTING) since :meth:`start`; one small launch per frame, no host sync."""
+    """Counts, on the device, the characters that entered FALLING and those that got on their feet after a rise
+    phase since :meth:`start`; one small launch per frame, no host sync."""
 
     def __init__(self, model: cr.CrowdModel):
         n, dev = model.character_count, model.device

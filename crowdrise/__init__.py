@@ -6,7 +6,9 @@ Implements Ben Kenwright's *Real-Time Character Rise Motions* for many character
 from .builder import CrowdBuilder
 from .config import DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import BODY_NAMES, DOF_NAMES, Morphology, character_layout
-from .model import METRIC_NAMES, CrowdControl, CrowdModel, CrowdState, EventKind, RisePhase
+from .model import METRIC_NAMES, CrowdControl, CrowdModel, CrowdState, EventKind
+from .phases import PAPER_PHASE, RisePhase, phase_group, phase_label
+from .rise_params import RISE_PARAMETERS, RiseParam, RiseParams
 from .simulator import CrowdSimulator
 
 __version__ = "0.1.0"
@@ -15,6 +17,8 @@ __all__ = [
     "BODY_NAMES",
     "DOF_NAMES",
     "METRIC_NAMES",
+    "PAPER_PHASE",
+    "RISE_PARAMETERS",
     "CrowdBuilder",
     "CrowdControl",
     "CrowdModel",
@@ -25,7 +29,11 @@ __all__ = [
     "EventKind",
     "Morphology",
     "PhysicsConfig",
+    "RiseParam",
+    "RiseParams",
     "RisePhase",
     "RiseStyle",
     "character_layout",
+    "phase_group",
+    "phase_label",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import newton
@@ -13,8 +14,9 @@ from newton.geometry import compute_inertia_shape
 
 from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
-from .humanoid import DOF_NAMES, Morphology, character_layout
+from .humanoid import DOF_NAMES, LIMB_LENGTH_NAMES, Morphology, character_layout
 from .model import CrowdModel, EventKind, RisePhase
+from .rise_params import RiseParams
 
 __all__ = ["CharacterSpec", "CrowdBuilder", "Event"]
 
@@ -43,6 +45,8 @@ class CharacterSpec:
     foot is flat, and the body is lowered onto the ground."""
     start_phase: str | None = None
     """``"lifting"``: start in the rise's phase 2 (e.g. from a crouch, the paper's arm-less rise)."""
+    rise_params: RiseParams | None = None
+    """Rise controller parameters of this character (None: the builder's)."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,15 @@ class Event:
     vector: tuple[float, float, float] = (0.0, 0.0, 0.0)
     magnitude: float = 0.0
     radius: float = 0.0
+
+
+def _rise_params(value) -> RiseParams:
+    """A :class:`RiseParams` from what the builder accepts (None: the defaults)."""
+    if value is None or isinstance(value, RiseParams):
+        return value or RiseParams()
+    if isinstance(value, Mapping):
+        return RiseParams(value)
+    return RiseParams.from_row(value)
 
 
 class CrowdBuilder:
@@ -78,13 +91,15 @@ class CrowdBuilder:
         style: RiseStyle | None = None,
         *,
         seed: int = 0,
-        rise: bool = False,
+        rise_params: RiseParams | Mapping[str, float] | None = None,
+        rise: bool = True,
         com_mapping: str = "whole_body",
     ):
         self.physics = physics or PhysicsConfig()
         self.drive = drive or DriveConfig()
         self.detection = detection or DetectionConfig()
         self.style = style or RiseStyle()
+        self.rise_params = _rise_params(rise_params)
         # The rise controller is experimental (see README): off unless asked for.
         self.rise = bool(rise)
         if com_mapping not in ("hip_midpoint", "whole_body"):
@@ -113,6 +128,7 @@ class CrowdBuilder:
         lying: str | None = None,
         pose: dict[str, float] | None = None,
         start_phase: str | None = None,
+        rise_params: RiseParams | Mapping[str, float] | np.ndarray | None = None,
     ) -> int:
         """Adds one character and returns its index.
 
@@ -129,6 +145,9 @@ class CrowdBuilder:
                 foot is flat and the body is lowered so its lowest point rests on the ground).
             start_phase: ``"lifting"`` starts the character in the rise's phase 2, ``"crawling"`` in phase 1 with its
                 hands and feet planted where they are (needs ``rise=True``; for testing one phase in isolation).
+            rise_params: This character's rise controller parameters: a :class:`~crowdrise.RiseParams`, a mapping
+                of parameter name to value (the others keep their defaults), or a full row in column order
+                (default: the builder's).
         """
         if drop_height is not None and not (0.02 <= drop_height <= 10.0):
             raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
@@ -149,6 +168,7 @@ class CrowdBuilder:
             lying,
             tuple(sorted((pose or {}).items())),
             start_phase,
+            None if rise_params is None else _rise_params(rise_params),
         )
         self.characters.append(spec)
         return len(self.characters) - 1
@@ -296,24 +316,14 @@ class CrowdBuilder:
         model.character_height = arr([s.morphology.height for s in self.characters])
         model.character_mass = arr([lay.total_mass for lay in layouts])
         model.character_stand_pelvis_height = arr([lay.stand_pelvis_height for lay in layouts])
-        limb_keys = (
-            "thigh",
-            "shin",
-            "upper_arm",
-            "forearm",
-            "foot",
-            "ankle_height",
-            "hip_y",
-            "shoulder_y",
-            "shoulder_z",
-        )
-        model.character_limb_length = arr([[lay.limb_lengths[k] for k in limb_keys] for lay in layouts])
+        model.character_limb_length = arr([[lay.limb_lengths[k] for k in LIMB_LENGTH_NAMES] for lay in layouts])
         model.body_mass = arr([lay.body_mass for lay in layouts])
         model.body_half_extent = arr([[s.size for s in lay.shapes] for lay in layouts], wp.vec3)
         model.body_shape_offset = arr([[s.center for s in lay.shapes] for lay in layouts], wp.vec3)
         model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
         model.dof_kp = arr([g[0] for g in gains])
         model.dof_kd = arr([g[1] for g in gains])
+        model.rise_params = arr(np.stack([(s.rise_params or self.rise_params).row() for s in self.characters]))
         model.style = arr([(s.style or self.style).values() for s in self.characters])
         model.rise_enabled = self.rise
         model.com_mapping = 1 if self.com_mapping == "whole_body" else 0

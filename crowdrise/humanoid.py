@@ -20,8 +20,12 @@ from typing import ClassVar
 import numpy as np
 
 __all__ = [
+    "BODY_DOF_COUNT",
+    "BODY_DOF_START",
     "BODY_NAMES",
+    "BODY_PARENT",
     "DOF_NAMES",
+    "LIMB_LENGTH_NAMES",
     "CharacterLayout",
     "Morphology",
     "SegmentShape",
@@ -179,6 +183,26 @@ _JOINTS = {
 
 DOF_NAMES = tuple(d[0] for b in BODY_NAMES[1:] for d in _JOINTS[b])
 """Actuated DoF order within one character (the free root's 6 DoF come first in newton's layout)."""
+
+BODY_PARENT = tuple(-1 if _PARENT[b] is None else BODY_NAMES.index(_PARENT[b]) for b in BODY_NAMES)
+"""Parent body index of each body (-1: the root); joint ``b`` drives body ``b``."""
+BODY_DOF_COUNT = tuple(0 if _PARENT[b] is None else len(_JOINTS[b]) for b in BODY_NAMES)
+"""Actuated DoFs of each body's joint."""
+BODY_DOF_START = tuple(sum(BODY_DOF_COUNT[:i]) for i in range(len(BODY_NAMES)))
+"""Index in :data:`DOF_NAMES` of each body's first joint DoF."""
+
+LIMB_LENGTH_NAMES = (
+    "thigh",
+    "shin",
+    "upper_arm",
+    "forearm",
+    "foot",
+    "ankle_height",
+    "hip_y",
+    "shoulder_y",
+    "shoulder_z",
+)
+"""Columns of ``CrowdModel.character_limb_length`` (keys of :attr:`CharacterLayout.limb_lengths`)."""
 
 TORQUE_REFERENCE_MASS = 75.0
 """Mass of the adult whose joint torques the nominal table holds [kg]. (``Morphology()``'s default body is 70 kg, so

@@ -14,30 +14,18 @@ import warp as wp
 
 from .config import DetectionConfig, DriveConfig, PhysicsConfig
 from .humanoid import BODY_NAMES, DOF_NAMES
+from .phases import RisePhase, phase_group, phase_label
 
-__all__ = ["CrowdControl", "CrowdModel", "CrowdState", "EventKind", "RisePhase"]
-
-
-class RisePhase(IntEnum):
-    """Per-character phase of the fall / rise state machine (mirrored in ``CrowdState.phase``)."""
-
-    NONE = 0
-    STANDING = 1
-    """Upright; the standing balance controller holds the pose."""
-    FALLING = 2
-    """Fall detected; protective muscle tone while the body hits the ground."""
-    SETTLING = 3
-    """Down; waiting for linear and angular speeds to stay under the rest thresholds."""
-    RESTING = 4
-    """At rest on the ground (rest detection fired); the rise controller starts from here."""
-    ROLLING = 5
-    """Paper phase 0: roll to the front or back, hands and feet to the sides."""
-    CRAWLING = 6
-    """Paper phase 1: shift the CoM toward the feet over a support triangle, swapping support hands."""
-    LIFTING = 7
-    """Paper phase 2: CoM over the feet; rise vertically until the legs are extended."""
-    QUARANTINED = 8
-    """Non-finite or exploding state detected; the character is frozen out and reported."""
+__all__ = [
+    "CrowdControl",
+    "CrowdModel",
+    "CrowdState",
+    "EventKind",
+    "RiseMemory",
+    "RisePhase",
+    "phase_group",
+    "phase_label",
+]
 
 
 class EventKind(IntEnum):
@@ -147,6 +135,9 @@ class CrowdModel:
         self.rise_enabled = False
         """Whether resting characters start the rise controller (experimental: it does not yet get
         characters up reliably, so scenes leave it off)."""
+        self.rise_params: wp.array2d[float] | None = None
+        """Per-character rise parameters, columns :class:`~crowdrise.RiseParam` (:data:`~crowdrise.RISE_PARAMETERS`:
+        units and ranges there), shape (character_count, RISE_PARAMETER_COUNT)."""
         self.style: wp.array2d[float] | None = None
         """Per-character style parameters, columns :data:`STYLE_NAMES`, shape (character_count, 10)."""
         self.com_mapping = 1
@@ -238,65 +229,110 @@ STYLE_NAMES = (
 
 
 class RiseMemory:
-    """Controller memory of the rise state machine, shared by both :class:`CrowdState` buffers.
+    """The rise controller's memory: controller-owned work, like a solver's scratch, shared by both
+    :class:`CrowdState` buffers.
 
-    Each character's thread reads and writes only its own rows, so updating in place is race-free; the
-    double-buffered phase arrays in :class:`CrowdState` carry the transitions.
+    Each character's thread reads and writes only its own rows, in place, so it is not double-buffered; the
+    double-buffered phase arrays in :class:`CrowdState` carry the transitions. One field, one meaning.
     Limb order: hand_l, hand_r, foot_l, foot_r.
     """
 
+    _FIELDS = (
+        # name, dtype, columns (0: one value per character), initial value, doc
+        ("heading", wp.vec3, 0, 0.0, "Horizontal rise direction (pelvis toward head when the rise starts)."),
+        ("pelvis_cmd", wp.vec3, 0, 0.0, "The low-dimensional model's point mass (hip midpoint) as commanded [m]."),
+        ("pitch_cmd", float, 0, 0.0, "Commanded trunk pitch from vertical toward the heading [rad]."),
+        ("limb_target", wp.vec3, 4, 0.0, "Contact target of each limb (hand: ground point; foot: ankle) [m]."),
+        ("limb_from", wp.vec3, 4, 0.0, "Start of the limb's current Bézier swing [m]."),
+        ("limb_t", float, 4, 0.0, "Swing progress in [0, 1]."),
+        ("limb_mode", wp.int32, 4, 0, "0 free, 1 swinging, 2 planted (a support)."),
+        (
+            "attempt_clock",
+            float,
+            0,
+            0.0,
+            "Time since the attempt's phase 0 began [s] (the roll's and tuck's timeouts).",
+        ),
+        ("roll_top", wp.int32, 0, 0, "Side that leads the roll (0 left, 1 right)."),
+        (
+            "roll_progress",
+            float,
+            0,
+            0.0,
+            "The roll's progress: 0 bridge, 1 leading arm across, 2 leading leg across; from 3, landed face down "
+            "(3 + the seconds braced).",
+        ),
+        ("push_clock", float, 0, 0.0, "Time since the push-up's hand swing began [s]."),
+        ("push_best", float, 0, 0.0, "The push-up's highest shoulder height so far [m]."),
+        ("push_stall", float, 0, 0.0, "Time since the push-up's shoulders last rose [s]."),
+        ("push_from_roll", wp.int32, 0, 0, "1 if the push-up followed the attempt's roll (0: from rest on the front)."),
+        ("tuck_clock", float, 0, 0.0, "The tuck's leg-schedule step clock [s] (phase 1 takes over at tuck_time)."),
+        ("tuck_heading", wp.vec3, 0, 0.0, "The chest's horizontal heading when the tuck began (unit vector)."),
+        (
+            "crawl_best",
+            float,
+            0,
+            0.0,
+            "Phase 1: closest the model got to the feet support region since the last swap [m].",
+        ),
+        ("crawl_stall", float, 0, 0.0, "Phase 1: time without progress toward the feet [s]."),
+        ("lift_pitch0", float, 0, 0.0, "Phase 2's trunk pitch at its start [rad]."),
+        ("lift_height0", float, 0, 0.0, "Phase 2's pelvis height at its start [m]."),
+        ("lift_spine", wp.vec2, 0, 0.0, "Phase 2's start (lumbar, thorax) flexion [rad], unrounded as it rises."),
+        (
+            "lift_anchor",
+            wp.vec3,
+            0,
+            0.0,
+            "Phase 2's integral balance term: the pelvis goal's world anchor (x, y, 0) [m].",
+        ),
+        ("lift_lean", float, 0, 0.0, "Phase 2's integral balance term: extra trunk lean [rad]."),
+        ("risen", wp.int32, 0, 0, "1 from standing up until the next attempt: catching itself then fades the support."),
+        ("stood_timer", float, 0, 0.0, "Time the stood-up criteria have held [s]."),
+        ("foot_heading", wp.vec3, 2, 0.0, "Horizontal toe direction of each planted foot (left, right)."),
+        (
+            "slip_anchor",
+            wp.vec3,
+            4,
+            0.0,
+            "Contact point (palm, sole centre) of each support limb where it was planted [m].",
+        ),
+        (
+            "slip",
+            float,
+            4,
+            -1.0,
+            "Farthest each support limb's contact point has drifted from where it was planted, this support "
+            "interval [m] (-1: not a support).",
+        ),
+    )
+
     def __init__(self, model):
         n, dev = model.character_count, model.device
-        self.heading = wp.zeros(n, dtype=wp.vec3, device=dev)
-        """Horizontal rise direction (pelvis toward head when the rise starts), shape (character_count,)."""
-        self.pelvis_cmd = wp.zeros(n, dtype=wp.vec3, device=dev)
-        """Low-dimensional model's point mass (hip midpoint) as commanded [m], shape (character_count,)."""
-        self.pitch_cmd = wp.zeros(n, dtype=float, device=dev)
-        """Commanded trunk pitch from vertical toward the heading [rad], shape (character_count,)."""
-        self.limb_target = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
-        """Contact target of each limb (hand: ground point; foot: ankle) [m], shape (character_count, 4)."""
-        self.limb_from = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
-        """Start of the current Bézier swing [m], shape (character_count, 4)."""
-        self.limb_t = wp.zeros((n, 4), dtype=float, device=dev)
-        """Swing progress in [0, 1], shape (character_count, 4)."""
-        self.limb_mode = wp.zeros((n, 4), dtype=wp.int32, device=dev)
-        """0 free, 1 swinging, 2 planted (a support), shape (character_count, 4)."""
-        self.stage = wp.zeros(n, dtype=wp.int32, device=dev)
-        """Sub-stage within the phase, shape (character_count,)."""
-        self.best = wp.zeros(n, dtype=float, device=dev)
-        """Phase 1: closest the model got to the feet support region since the last hand swap [m]; phase 0's
-        push-up (stage 1): highest shoulder height so far [m]. Shape (character_count,)."""
-        self.stall = wp.zeros(n, dtype=float, device=dev)
-        """Phase 1: time without progress toward the feet [s]; the push-up: time since the shoulders last rose
-        [s]. Shape (character_count,)."""
-        self.tuck = wp.zeros(n, dtype=float, device=dev)
-        """Phase 0's progress coordinate, shape (character_count,): in the roll (stage 0) the step reached (0 bridge,
-        1 leading arm across, 2 leading leg across; from 3, landed face down and braced, counting up [s]); in the
-        push-up (stage 1) the time since the hands' swing began [s]; in the tuck (stage 2) the leg schedule's step
-        clock [s] (phase 1 takes over at 20)."""
-        self.lift_start = wp.zeros(n, dtype=wp.vec3, device=dev)
-        """Phase 2's start: (trunk pitch [rad], pelvis height [m], unused); in phase 0's tuck, the chest's horizontal
-        heading when the tuck began (unit vector), shape (character_count,)."""
-        self.lift_spine = wp.zeros(n, dtype=wp.vec2, device=dev)
-        """Phase 2's start: (lumbar, thorax) flexion [rad] that unrounds as the body rises, shape
-        (character_count,)."""
-        self.lift_bias = wp.zeros(n, dtype=wp.vec3, device=dev)
-        """Phase 2's integral balance terms, accumulated from the CoM's error over the feet: (pelvis goal anchor
-        x, y in the world [m], extra trunk lean [rad]), shape (character_count,)."""
-        self.foot_heading = wp.zeros((n, 2), dtype=wp.vec3, device=dev)
-        """Horizontal toe direction of each planted foot (left, right), shape (character_count, 2)."""
-        self.slip_anchor = wp.zeros((n, 4), dtype=wp.vec3, device=dev)
-        """Contact point (palm, sole centre) of each support limb where it was planted [m], shape
-        (character_count, 4)."""
-        self.slip = wp.full((n, 4), -1.0, dtype=float, device=dev)
-        """Farthest each support limb's contact point has drifted on the ground plane from where it was planted,
-        this support interval [m] (-1: not a support), shape (character_count, 4)."""
-        self.stood_timer = wp.zeros(n, dtype=float, device=dev)
-        """Time the "stood up" criteria have held [s], shape (character_count,)."""
-        self.roll_top = wp.zeros(n, dtype=wp.int32, device=dev)
-        """Side that leads a roll (0 left, 1 right), shape (character_count,)."""
-        self.push_from_roll = wp.zeros(n, dtype=wp.int32, device=dev)
-        """1 while the attempt's push-up followed its roll (0: from rest on the front), shape (character_count,)."""
+        for name, dtype, cols, init, _doc in self._FIELDS:
+            shape = n if cols == 0 else (n, cols)
+            setattr(
+                self,
+                name,
+                wp.full(shape, init, dtype=dtype, device=dev) if init else wp.zeros(shape, dtype=dtype, device=dev),
+            )
+        self._work = None
+
+    def work(self):
+        """The memory as the kernels' ``RiseWork`` struct (shares the arrays)."""
+        if self._work is None:
+            from .kernels.types import RiseWork
+
+            w = RiseWork()
+            for name, *_ in self._FIELDS:
+                setattr(w, name, getattr(self, name))
+            self._work = w
+        return self._work
+
+    def assign(self, other: RiseMemory):
+        """Copies ``other`` into this memory."""
+        for name, *_ in self._FIELDS:
+            wp.copy(getattr(self, name), getattr(other, name))
 
 
 class CrowdControl:

@@ -4,25 +4,29 @@ from __future__ import annotations
 
 import warp as wp
 
-# Body indices within a character (crowdrise.humanoid.BODY_NAMES).
-PELVIS = wp.constant(0)
-ABDOMEN = wp.constant(1)
-CHEST = wp.constant(2)
-HEAD = wp.constant(3)
-UPPER_ARM_L = wp.constant(4)
-FOREARM_L = wp.constant(5)
-UPPER_ARM_R = wp.constant(6)
-FOREARM_R = wp.constant(7)
-THIGH_L = wp.constant(8)
-SHIN_L = wp.constant(9)
-FOOT_L = wp.constant(10)
-THIGH_R = wp.constant(11)
-SHIN_R = wp.constant(12)
-FOOT_R = wp.constant(13)
-BODY_COUNT = wp.constant(14)
-DOF_COUNT = wp.constant(31)
-COORD_COUNT = wp.constant(38)
-QD_COUNT = wp.constant(37)
+from ..humanoid import BODY_NAMES, DOF_NAMES
+
+# Body indices within a character and per-character counts, from crowdrise.humanoid's tables.
+PELVIS = wp.constant(BODY_NAMES.index("pelvis"))
+ABDOMEN = wp.constant(BODY_NAMES.index("abdomen"))
+CHEST = wp.constant(BODY_NAMES.index("chest"))
+HEAD = wp.constant(BODY_NAMES.index("head"))
+UPPER_ARM_L = wp.constant(BODY_NAMES.index("upper_arm_l"))
+FOREARM_L = wp.constant(BODY_NAMES.index("forearm_l"))
+UPPER_ARM_R = wp.constant(BODY_NAMES.index("upper_arm_r"))
+FOREARM_R = wp.constant(BODY_NAMES.index("forearm_r"))
+THIGH_L = wp.constant(BODY_NAMES.index("thigh_l"))
+SHIN_L = wp.constant(BODY_NAMES.index("shin_l"))
+FOOT_L = wp.constant(BODY_NAMES.index("foot_l"))
+THIGH_R = wp.constant(BODY_NAMES.index("thigh_r"))
+SHIN_R = wp.constant(BODY_NAMES.index("shin_r"))
+FOOT_R = wp.constant(BODY_NAMES.index("foot_r"))
+BODY_COUNT = wp.constant(len(BODY_NAMES))
+DOF_COUNT = wp.constant(len(DOF_NAMES))
+COORD_COUNT = wp.constant(7 + len(DOF_NAMES))
+"""Joint coordinates per character (free root: 3 position + 4 quaternion, then the DoFs)."""
+QD_COUNT = wp.constant(6 + len(DOF_NAMES))
+"""Joint velocities per character (free root: 6, then the DoFs)."""
 
 CONTACT_HEIGHT = wp.constant(0.025)
 """A foot corner closer than this to the ground [m] counts as touching it."""
@@ -119,3 +123,63 @@ def heading_of(q: wp.quat):
     if n < 1.0e-5:
         return wp.vec3(1.0, 0.0, 0.0)
     return h / n
+
+
+@wp.func
+def horizontal(v: wp.vec3):
+    """``v`` projected onto the ground plane."""
+    return wp.vec3(v[0], v[1], 0.0)
+
+
+@wp.func
+def clamp_length(v: wp.vec3, max_length: float):
+    """``v`` shortened to at most ``max_length``."""
+    n = wp.length(v)
+    if n > max_length:
+        return v * (max_length / n)
+    return v
+
+
+@wp.func
+def step_toward(x: wp.vec3, goal: wp.vec3, max_step: float):
+    """``x`` moved toward ``goal`` by at most ``max_step``."""
+    d = goal - x
+    n = wp.length(d)
+    if n > max_step:
+        return x + d * (max_step / n)
+    return goal
+
+
+@wp.func
+def pair_split(x: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """Where the horizontal projection of ``x`` falls on the segment a→b, 0 at ``a`` and 1 at ``b``."""
+    ab = horizontal(b - a)
+    n2 = wp.dot(ab, ab)
+    if n2 < 1.0e-8:
+        return 0.5
+    return wp.clamp(wp.dot(horizontal(x - a), ab) / n2, 0.0, 1.0)
+
+
+@wp.func
+def hand_tip(body_q: wp.array[wp.transform], body: int, reach: float):
+    """Palm point of a forearm-with-hand capsule [m]."""
+    return wp.transform_point(body_q[body], wp.vec3(0.0, 0.0, -reach))
+
+
+PALM_CONTACT = wp.constant(0.03)
+"""A palm point within this of its resting height counts as on the ground [m]."""
+
+
+@wp.func
+def palm_down(tip: wp.vec3, r_hand: float):
+    """1 if a palm point (``hand_tip``) touches the ground: within PALM_CONTACT of its resting height ``r_hand``."""
+    return int(tip[2] < r_hand + PALM_CONTACT)
+
+
+@wp.func
+def sole_centre(body_q: wp.array[wp.transform], base: int, forward: wp.vec3, ankle_to_sole: float):
+    """Midpoint of the two soles [m]: feet origins are the ankles, the sole centre is ahead of them."""
+    mid = 0.5 * (
+        wp.transform_get_translation(body_q[base + FOOT_L]) + wp.transform_get_translation(body_q[base + FOOT_R])
+    )
+    return mid + forward * ankle_to_sole

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..model import EventKind, RisePhase
 from .common import BODY_COUNT
 
-PUSH = wp.constant(1)
-BLAST = wp.constant(2)
+PUSH = wp.constant(int(EventKind.PUSH))
+BLAST = wp.constant(int(EventKind.BLAST))
 
 
 @wp.kernel
@@ -80,7 +81,7 @@ def apply_events(model, state, control=None):
     )
 
 
-QUARANTINED = wp.constant(8)
+QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))
 KINEMATIC = wp.constant(2)
 
 

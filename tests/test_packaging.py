@@ -20,5 +20,5 @@ def test_wheel_layout(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names}
     assert tops == {"crowdrise", next(t for t in tops if t.endswith(".dist-info"))}, tops
-    assert "crowdrise/kernels/state_machine.py" in names
+    assert "crowdrise/kernels/controller.py" in names
     assert any(n.startswith("crowdrise/scenes/") and n.endswith(".toml") for n in names)

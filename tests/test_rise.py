@@ -15,7 +15,11 @@ import warp as wp
 
 import crowdrise as cr
 from crowdrise.kernels import apply_events, update_characters
-from crowdrise.kernels.state_machine import ROLL_LAND_MAX, ROLL_LAND_MIN, ROLL_LANDED, TUCK_CLEAR_NOMINAL
+
+DEFAULTS = cr.RiseParams()
+ROLL_LAND_MIN = DEFAULTS["roll_land_min"]
+ROLL_LAND_MAX = DEFAULTS["roll_land_max"]
+TUCK_CLEAR_NOMINAL = DEFAULTS["tuck_clear_nominal"]
 
 SIZES = (0.85, 1.0, 1.15)
 CROUCH = {
@@ -73,9 +77,9 @@ CRAWL_PUSH_TIME = 0.1
 ROLL_PUSH_TIME = 2.0
 
 
-def _landed(stages: np.ndarray, tucks: np.ndarray) -> np.ndarray:
-    """Where the roll has landed face down (stage 0 with its progress coordinate at ROLL_LANDED or more)."""
-    return (stages == 0) & (tucks >= ROLL_LANDED)
+def _group(phases: np.ndarray) -> np.ndarray:
+    """Each phase's coarse group (phase 0's sub-phases are ROLLING, RISEN is STANDING)."""
+    return np.vectorize(cr.phase_group, otypes=[np.int32])(phases)
 
 
 def _morph(scale: float) -> cr.Morphology:
@@ -106,16 +110,13 @@ def rise():
         builder.add_character(position=(3.0 * c, 0.0), pose=pose, start_phase="lifting")
     model = builder.finalize(device="cpu")
     sim = cr.CrowdSimulator(model)
-    phases, pelvis, stages, tucks = [], [], [], []
+    phases, pelvis = [], []
     for _ in range(int(SECONDS * model.physics_config.fps)):
         sim.step_frame()
         phases.append(sim.phases().copy())
         pelvis.append(sim.body_transforms()[:, 0, 2].copy())
-        stages.append(sim.state.rise.stage.numpy().copy())
-        tucks.append(sim.state.rise.tuck.numpy().copy())
-    sim.stages = np.array(stages)  # rise stage per frame and character (phase 0: 0 roll, 1 push-up, 2 tuck)
-    sim.tucks = np.array(tucks)  # phase 0's progress coordinate (see _landed)
-    return model, sim, np.array(phases), np.array(pelvis)
+    sim.subphases = np.array(phases)  # the explicit phases, sub-phases included
+    return model, sim, _group(np.array(phases)), np.array(pelvis)
 
 
 def test_crouched_characters_of_three_sizes_stand_up_and_stay_standing(rise):
@@ -230,11 +231,10 @@ def test_lying_on_the_back_or_side_rolls_onto_the_front(rise, character):
     foot, bridges off it and reaches across, and gets onto its front: the pelvis's belly axis points down (below
     -0.6 vertical), which starts the roll's landing (or, from rest, the push-up). Before this roll, supine bodies
     never turned over."""
-    model, sim, phases, _pelvis = rise
-    rolling = phases[:, character] == cr.RisePhase.ROLLING
-    assert rolling.any()
-    landed = _landed(sim.stages[:, character], sim.tucks[:, character])
-    on_front = rolling & ((sim.stages[:, character] >= 1) | landed)
+    model, sim, _phases, _pelvis = rise
+    sub = sim.subphases[:, character]
+    assert (sub == cr.RisePhase.ROLLING).any()
+    on_front = np.isin(sub, (cr.RisePhase.ROLL_LANDING, cr.RisePhase.PUSH_UP, cr.RisePhase.TUCK))
     assert on_front.any(), "never got onto its front"
     first = int(np.argmax(on_front)) / model.physics_config.fps
     assert first < 6.0  # the roll takes ~2-3 s after the body has come to rest
@@ -247,10 +247,10 @@ def test_the_roll_lands_braced_and_the_push_up_starts_face_down(rise):
     slower than 1 rad/s (or after 2 s), starts the push-up still in the roll's attempt: it never rolled off."""
     model, sim, phases, _pelvis = rise
     c = ON_BACK
-    landed = (phases[:, c] == cr.RisePhase.ROLLING) & _landed(sim.stages[:, c], sim.tucks[:, c])
+    landed = sim.subphases[:, c] == cr.RisePhase.ROLL_LANDING
     assert landed.any(), "the roll never landed on the front"
     start = int(np.argmax(landed))
-    pushing = (phases[start:, c] == cr.RisePhase.ROLLING) & (sim.stages[start:, c] == 1)
+    pushing = sim.subphases[start:, c] == cr.RisePhase.PUSH_UP
     assert pushing.any(), "no push-up after the landing"
     end = start + int(np.argmax(pushing))
     assert (phases[start:end, c] == cr.RisePhase.ROLLING).all(), "rolled off its front while landing"
@@ -264,7 +264,7 @@ def test_a_strong_character_lands_from_the_roll_without_going_unstable(rise):
     speed without bound: at 3x strength the clamp let it through and spun a foot to ~1,700 rad/s (quarantined
     at 2.5 s, as were 12 of 18 strong supine and side-lying probes within 8 s). It is capped now."""
     _model, sim, phases, _pelvis = rise
-    assert (sim.stages[:, STRONG] >= 1).any(), "never reached the push-up (the landing this test is about)"
+    assert (sim.subphases[:, STRONG] == cr.RisePhase.PUSH_UP).any(), "never reached the push-up (the landing)"
     assert not (phases[:, STRONG] == cr.RisePhase.QUARANTINED).any()
     assert sim.metrics()["time_quarantined"][STRONG] < 0
 
@@ -286,8 +286,7 @@ def test_child_sized_bodies_land_from_the_roll_without_going_unstable():
     reached = np.zeros(len(seeds), dtype=bool)
     for _ in range(int(3.5 * model.physics_config.fps)):
         sim.step_frame()
-        stage = sim.state.rise.stage.numpy()
-        reached |= (stage >= 1) | _landed(stage, sim.state.rise.tuck.numpy())
+        reached |= np.isin(sim.phases(), (cr.RisePhase.ROLL_LANDING, cr.RisePhase.PUSH_UP, cr.RisePhase.TUCK))
         assert not (sim.phases() == cr.RisePhase.QUARANTINED).any(), f"t = {sim.time:.2f} s"
     assert reached.sum() >= len(seeds) // 2, "the landing this test is about mostly happened"
 
@@ -310,7 +309,7 @@ def test_in_a_shared_world_the_roll_turns_away_from_standing_neighbours_or_waits
     landed_y = None
     for _ in range(int(5.0 * model.physics_config.fps)):
         sim.step_frame()
-        if landed_y is None and sim.state.rise.stage.numpy()[0] >= 1:
+        if landed_y is None and sim.phases()[0] in (cr.RisePhase.PUSH_UP, cr.RisePhase.TUCK):
             landed_y = sim.body_transforms()[0, 0, 1]
     phases = sim.phases()
     assert landed_y is not None, "never rolled onto its front"
@@ -337,9 +336,8 @@ def test_the_push_up_ends_on_hands_and_knees_with_the_chest_up():
     at_tuck = {}
     for _ in range(int(6.0 * model.physics_config.fps)):
         sim.step_frame()
-        stage, phase = sim.state.rise.stage.numpy(), sim.phases()
         q = sim.body_transforms()
-        for c in np.nonzero((stage == 2) & (phase == cr.RisePhase.ROLLING))[0]:
+        for c in np.nonzero(sim.phases() == cr.RisePhase.TUCK)[0]:
             at_tuck.setdefault(int(c), (q[c, shoulders, 2].mean(), q[c, head, 2]))
         if len(at_tuck) == 3:
             break
@@ -366,9 +364,9 @@ def test_a_thick_bodied_prone_character_tucks_its_feet_under_and_reaches_phase_2
     tucked, lifted = set(), set()
     for _ in range(int(8.0 * model.physics_config.fps)):
         sim.step_frame()
-        stage, phase = sim.state.rise.stage.numpy(), sim.phases()
+        phase = sim.phases()
         for c in range(3):
-            if phase[c] == cr.RisePhase.ROLLING and stage[c] == 2:
+            if phase[c] == cr.RisePhase.TUCK:
                 tucked.add(c)
             if c in tucked and phase[c] == cr.RisePhase.LIFTING:
                 lifted.add(c)
@@ -380,7 +378,7 @@ def test_a_thick_bodied_prone_character_tucks_its_feet_under_and_reaches_phase_2
 
 @pytest.mark.parametrize("height", [1.4, 1.75, 2.1])
 def test_the_tucks_nominal_clearance_matches_the_nominal_body(height):
-    """TUCK_CLEAR_NOMINAL copies the humanoid's proportions ((thigh radius + abdomen half-depth) / thigh length of a
+    """tuck_clear_nominal copies the humanoid's proportions ((thigh radius + abdomen half-depth) / thigh length of a
     girth-1.0 body): it must sit just above that body's own ratio, at any height, so girth 1.0 gets no hip cut and
     the cut starts right above it. Fails if the humanoid's proportions change without the constant."""
     from crowdrise.humanoid import BODY_NAMES, character_layout

@@ -10,7 +10,8 @@ import warp as wp
 import crowdrise as cr
 from crowdrise.kernels.common import hull_distance, mat82
 from crowdrise.kernels.rise import bezier, limb_ik, project_shell, trunk_rotation
-from crowdrise.kernels.state_machine import _joint_error, _support_torques
+from crowdrise.kernels.servo import joint_error
+from crowdrise.kernels.support import support_torques
 from crowdrise.measure import quat_matrix
 
 
@@ -200,8 +201,8 @@ def _support_kernel(
     weight: wp.vec4,
     out: wp.array[float],
 ):
-    tau = _support_torques(
-        0, body_q, body_com, body_mass, joint_X_p, joint_axis, joint_q, com, force, weight, wp.vec2(0.0, 0.0)
+    tau = support_torques(
+        0, body_q, body_com, body_mass, joint_X_p, joint_axis, joint_q, 9.81, com, force, weight, wp.vec2(0.0, 0.0)
     )
     for k in range(31):
         out[k] = tau[k]
@@ -302,7 +303,7 @@ def _joint_error_kernel(
     target: wp.array[float], theta: wp.array[float], lower: float, upper: float, out: wp.array[float]
 ):
     i = wp.tid()
-    out[i] = _joint_error(target[i], theta[i], lower, upper)
+    out[i] = joint_error(target[i], theta[i], lower, upper)
 
 
 def test_pd_error_survives_the_solvers_angle_wrap(one):
