@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import signal
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
 
 from .scene import SceneError, build_scene, load_scene, scene_names
 
@@ -181,23 +185,69 @@ def _check_device(name: str):
         raise CliError(f"device {name!r} is not available ({e}); available devices: {available}") from None
 
 
-_DOWN = ("FALLING", "SETTLING", "RESTING", "ROLLING", "CRAWLING", "LIFTING")
+def _on_feet_lut() -> np.ndarray:
+    """Phase value -> 1 if a character in that :class:`~crowdrise.model.RisePhase` is on its feet."""
+    from .model import RisePhase, phase_group
+
+    lut = np.zeros(max(int(p) for p in RisePhase) + 1, dtype=np.int64)
+    for p in RisePhase:
+        lut[int(p)] = phase_group(p) == int(RisePhase.STANDING)
+    return lut
 
 
-def _progress(sim, frames_done: int, frames: int, t0: float, total_s: float):
-    c = sim.phase_counts()
+def _progress(sim, frames_done: int, frames: int, t0: float, total_s: float, on_feet: np.ndarray):
+    from .model import RisePhase
+
+    ph = np.clip(sim.phases().astype(np.int64), 0, len(on_feet) - 1)
     wall = time.perf_counter() - t0
     fps = frames_done / wall if wall > 0 else 0.0
-    down = sum(c.get(k, 0) for k in _DOWN)
-    quarantined = c.get("QUARANTINED", 0)
+    standing = int(on_feet[ph].sum())
+    quarantined = int((ph == int(RisePhase.QUARANTINED)).sum())
+    down = len(ph) - standing - quarantined - int((ph == int(RisePhase.NONE)).sum())
     msg = (
         f"\r  t = {sim.time:6.2f} / {total_s:.2f} s  {100 * frames_done / frames:5.1f}%  {fps:6.1f} frames/s  "
-        f"standing {c.get('STANDING', 0):>5}  down {down:>5}"
+        f"standing {standing:>5}  down {down:>5}"
     )
     if quarantined:
         msg += f"  quarantined {quarantined}"
     sys.stderr.write(msg + "  ")
     sys.stderr.flush()
+
+
+def _process_age() -> float | None:
+    """Seconds since this process started (interpreter start-up and imports before :func:`main`), Linux only."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            start_ticks = float(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime", encoding="ascii") as f:
+            uptime = float(f.read().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+class _Stopwatch:
+    """Wall time per stage of a run [s] (a stage entered several times adds up)."""
+
+    def __init__(self):
+        self.stages: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - t0
+
+    def timed_sink(self, name: str, sink):
+        """A recorder sink that hands chunks to ``sink`` and books the time under ``name``."""
+
+        def write(frames, body_q, phase):
+            with self.stage(name):
+                sink.write_chunk(frames, body_q, phase)
+
+        return write
 
 
 def _cmd_run(args) -> int:
@@ -226,59 +276,81 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
     want_usd = scene.output.usd and not args.no_usd
     want_preview = scene.output.preview and not args.no_preview
     layout = args.usd_layout or scene.output.usd_layout
+    watch = _Stopwatch()
+    startup = _process_age()
+    if startup is not None:
+        watch.stages["startup"] = startup
     t_start = time.perf_counter()
     print(f"crowdrise: {scene.name} on {device}, output in {out}/", file=sys.stderr)
-    try:
-        model = build_scene(scene, device=str(device), characters=args.characters, seed=args.seed, solver=args.solver)
-    except ValueError as e:
-        raise CliError(f"cannot build scene {scene.name}: {e}") from None
+    with watch.stage("build"):
+        try:
+            model = build_scene(
+                scene, device=str(device), characters=args.characters, seed=args.seed, solver=args.solver
+            )
+        except ValueError as e:
+            raise CliError(f"cannot build scene {scene.name}: {e}") from None
 
-    from .recorder import FrameRecorder, PhaseHistory
-    from .simulator import CrowdSimulator
+        from .recorder import FrameRecorder, PhaseHistory
+        from .simulator import CrowdSimulator
 
-    sim = CrowdSimulator(model)
-    fps = model.physics_config.fps
-    frames = max(1, round(seconds * fps))
-    sinks = []
-    usd = prev = None
-    if want_usd:
-        from .export_usd import UsdWriter
+        sim = CrowdSimulator(model)
+        fps = model.physics_config.fps
+        frames = max(1, round(seconds * fps))
+        sinks = []
+        usd = prev = None
+        if want_usd:
+            from .export_usd import UsdWriter
 
-        usd = UsdWriter(out / "crowd.usd", model, layout=layout)
-        sinks.append(usd)
-    if want_preview:
-        from .preview import PreviewWriter
+            usd = UsdWriter(out / "crowd.usd", model, layout=layout)
+            sinks.append(watch.timed_sink("usd chunks", usd))
+        if want_preview:
+            from .preview import PreviewRenderer, PreviewWriter
 
-        o = scene.output
-        prev = PreviewWriter(
-            model,
-            out,
-            png_every=o.png_every if o.png_every > 0 else None,
-            video_fps=30.0 if o.video else None,
-            gif_fps=10.0 if o.gif else None,
-            png_times=[frames / fps],  # always a key frame of the final state
-        )
-        sinks.append(prev)
-    hist = PhaseHistory()
-    sinks.append(hist)
-    rec = FrameRecorder(model, sim, chunk_frames=64, sinks=sinks)
+            o = scene.output
+            rise = "rise on" if getattr(model, "rise_enabled", False) else "rise off"
+            renderer = PreviewRenderer(
+                model,
+                o.preview_size,
+                title=scene.name,
+                subtitle=f"{model.character_count} characters, {rise}",
+                duration=frames / fps,
+            )
+            prev = PreviewWriter(
+                model,
+                out,
+                renderer=renderer,
+                png_every=o.png_every if o.png_every > 0 else None,
+                video_fps=o.preview_fps if o.video else None,
+                gif_fps=o.preview_fps if o.gif else None,
+                gif_width=o.gif_width,
+                png_times=[frames / fps],  # always a key frame of the final state
+            )
+            sinks.append(watch.timed_sink("preview chunks", prev))
+        hist = PhaseHistory()
+        sinks.append(watch.timed_sink("history", hist))
+        rec = FrameRecorder(model, sim, chunk_frames=64, sinks=sinks)
     written: dict[str, Path] = {}
+    on_feet = _on_feet_lut()
     t_sim = time.perf_counter()
     try:
         last = 0.0
         done = 0
-        rec.record()  # frame 0: the initial state
+        with watch.stage("record"):
+            rec.record()  # frame 0: the initial state
         for f in range(frames):
             if stop.signum is not None:
                 break
-            sim.step_frame()
-            rec.record()
+            with watch.stage("first frame" if f == 0 else "simulate"):
+                sim.step_frame()
+            with watch.stage("record"):
+                rec.record()
             done = f + 1
             now = time.perf_counter()
             if now - last >= 0.5 or f == frames - 1:
                 last = now
-                _progress(sim, f + 1, frames, t_sim, frames / fps)
+                _progress(sim, f + 1, frames, t_sim, frames / fps, on_feet)
         sys.stderr.write("\n")
+        sim_wall = time.perf_counter() - t_sim
         interrupted = stop.signum is not None and done < frames
         if interrupted and done == 0:  # stopped before the first frame: nothing worth writing
             for sink in (usd, prev):
@@ -286,30 +358,39 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
                     sink.abort()
             print("crowdrise: interrupted before the first frame; wrote nothing", file=sys.stderr)
             return stop.exit_code
-        rec.flush()
+        with watch.stage("record"):
+            rec.flush()
         metrics = sim.metrics()
         if usd is not None:
-            usd.finish(metrics)
+            with watch.stage("usd"):
+                usd.finish(metrics)
             written["usd"] = out / "crowd.usd"
         if prev is not None:
-            written.update(prev.finish())
+            with watch.stage("preview"):
+                written.update(prev.finish(progress=_render_progress))
+            sys.stderr.write("\n")
             if prev.pngs:
                 written["png"] = prev.pngs[0].parent / f"preview_*.png ({len(prev.pngs)})"
         final_phase = sim.phases()
         if scene.output.metrics:
-            from .plots import plot_phase_timeline, plot_success_by_height, plot_time_to_stand
-            from .report import write_metrics
+            with watch.stage("metrics"):
+                from .plots import plot_phase_timeline, plot_success_by_height, plot_time_to_stand
+                from .report import write_metrics
 
-            extra = {"scene": scene.name, "seed": scene.seed if args.seed is None else args.seed, "duration": sim.time}
-            if interrupted:
-                extra["interrupted"] = True
-                extra["note"] = f"interrupted at t={sim.time:.3f} s ({signal.Signals(stop.signum).name})"
-            written["json"], written["csv"] = write_metrics(out, model, metrics, extra, final_phase=final_phase)
-            written["timeline"] = plot_phase_timeline(out / "timeline.png", hist.phases, hist.frames / fps)
-            written["time_to_stand"] = plot_time_to_stand(out / "time_to_stand.png", metrics)
-            written["success_by_height"] = plot_success_by_height(
-                out / "success_by_height.png", metrics, model.morphologies
-            )
+                extra = {
+                    "scene": scene.name,
+                    "seed": scene.seed if args.seed is None else args.seed,
+                    "duration": sim.time,
+                }
+                if interrupted:
+                    extra["interrupted"] = True
+                    extra["note"] = f"interrupted at t={sim.time:.3f} s ({signal.Signals(stop.signum).name})"
+                written["json"], written["csv"] = write_metrics(out, model, metrics, extra, final_phase=final_phase)
+                written["timeline"] = plot_phase_timeline(out / "timeline.png", hist.phases, hist.frames / fps)
+                written["time_to_stand"] = plot_time_to_stand(out / "time_to_stand.png", metrics)
+                written["success_by_height"] = plot_success_by_height(
+                    out / "success_by_height.png", metrics, model.morphologies
+                )
     except BaseException:
         sys.stderr.write("\n")
         if usd is not None:
@@ -320,47 +401,116 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
     if interrupted:
         print(f"crowdrise: interrupted at t = {sim.time:.2f} s; wrote {done} frames", file=sys.stderr)
         return stop.exit_code
-    wall = time.perf_counter() - t_start
-    _print_summary(model, metrics, final_phase, wall, time.perf_counter() - t_sim, frames, written)
+    profile = _profile(scene, model, device, done, watch, prev, time.perf_counter() - t_start)
+    written["profile"] = _write_json(out / "profile.json", profile)
+    _print_summary(model, metrics, final_phase, profile, sim_wall, done, written)
     return 0
 
 
-def _print_summary(model, metrics, final_phase, wall, sim_wall, frames, written):
-    import numpy as np
+def _render_progress(done: int, total: int):
+    if done == total or done % 10 == 0:
+        sys.stderr.write(f"\r  rendering the preview: {done} / {total} frames  ")
+        sys.stderr.flush()
 
-    from .model import RisePhase
 
-    n = model.character_count
-    fallen_t = np.asarray(metrics["time_fallen"])
-    fallen = int(((fallen_t >= 0) | (np.asarray(model.initial_phase) == int(RisePhase.FALLING))).sum())
-    ph = np.asarray(final_phase)
-    at_rest = int((ph == int(RisePhase.RESTING)).sum())
-    standing = int((ph == int(RisePhase.STANDING)).sum())
-    stood = int((np.asarray(metrics["time_stood"]) >= 0).sum())
-    quarantined = int((ph == int(RisePhase.QUARANTINED)).sum())
-    rows = [
-        ("characters", f"{n}"),
-        ("fallen", f"{fallen}"),
-        ("at rest", f"{at_rest}"),
-        ("standing", f"{standing}"),
-    ]
-    if quarantined:
-        rows.append(("quarantined", f"{quarantined}"))
-    rows += [
-        ("wall time", f"{wall:.1f} s ({frames / sim_wall:.1f} frames/s simulating and recording)"),
-    ]
+def _profile(scene, model, device, frames: int, watch: _Stopwatch, prev, wall: float) -> dict:
+    """Wall time per stage of the run, for ``profile.json`` and the closing summary."""
+    st = dict(watch.stages)
+    # the recorder's stage includes the chunks its sinks handle: book those under each sink
+    for sink, stage in (("usd chunks", "usd"), ("preview chunks", "preview"), ("history", "record")):
+        t = st.pop(sink, 0.0)
+        st["record"] = st.get("record", 0.0) - t
+        st[stage] = st.get(stage, 0.0) + t
+    total = wall + st.get("startup", 0.0)
+    order = ("startup", "build", "first frame", "simulate", "record", "usd", "preview", "metrics")
+    stages = {k: round(st[k], 3) for k in order if k in st}
+    stages["other"] = round(max(0.0, total - sum(stages.values())), 3)
+    out = {
+        "scene": scene.name,
+        "device": str(device),
+        "characters": model.character_count,
+        "frames": frames,
+        "simulated_s": frames / model.physics_config.fps,
+        "wall_s": round(total, 3),
+        "stages_s": stages,
+        "cpu_count": os.cpu_count(),
+    }
+    if prev is not None:
+        out["preview_s"] = {k: round(v, 3) for k, v in prev.timings.items()}
+        out["preview_frames_rendered"] = prev.frames_rendered
+        out["preview_fps"] = prev.video_fps or prev.gif_fps
+    return out
+
+
+def _write_json(path: Path, data: dict) -> Path:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def _index_list(indices, limit: int = 40) -> str:
+    shown = ", ".join(str(i) for i in indices[:limit])
+    return shown + (f", … (+{len(indices) - limit} more in metrics.csv)" if len(indices) > limit else "")
+
+
+def _print_summary(model, metrics, final_phase, profile: dict, sim_wall: float, frames: int, written):
+    from .report import character_records, summarize
+
+    summary = summarize(character_records(model, metrics, final_phase=final_phase))
+    n, fell, stood = summary["characters"], summary["fallen"], summary["stood_up"]
+    rows = [("characters", f"{n}"), ("fell", f"{fell}")]
+    if fell:
+        rows.append(
+            ("stood back up", f"{stood} of {fell} ({100.0 * stood / fell:.0f} %) on their feet and balanced for 2 s")
+        )
+        med = summary["median_time_to_stand"]
+        if med is not None:
+            lo, hi = summary["time_to_stand_range"]
+            rows.append(("time to stand", f"median {med:.1f} s from coming to rest ({lo:.1f}–{hi:.1f} s)"))
+    if summary["started_rising"]:
+        rows.append(
+            (
+                "started rising",
+                f"{summary['started_rising_stood']} of {summary['started_rising']} characters spawned mid-rise "
+                "(never knocked over) are on their feet",
+            )
+        )
+    down = summary["still_down"] or 0
+    if down:
+        by_phase = ", ".join(
+            f"{c} {label}" for label, c in sorted(summary["still_down_phases"].items(), key=lambda kv: -kv[1])
+        )
+        rows.append(("still down", f"{down}: {by_phase}"))
+        rows.append(("", "characters " + _index_list(summary["still_down_characters"])))
+    else:
+        rows.append(("still down", "nobody"))
+    rows.append(("standing", f"{summary['standing_at_end']} at the end"))
+    names = {"first frame": "first frame (kernel load)", "usd": "USD"}
+    stages = ", ".join(f"{names.get(k, k)} {v:.1f}" for k, v in profile["stages_s"].items() if v >= 0.05)
+    rows.append(("wall time", f"{profile['wall_s']:.1f} s ({frames / sim_wall:.1f} frames/s simulating and recording)"))
+    rows.append(("stages [s]", stages))
+    if "preview_s" in profile:
+        p = profile["preview_s"]
+        rows.append(
+            (
+                "preview [s]",
+                f"{profile['preview_frames_rendered']} frames: render {p['render']:.1f}, panel {p['panel']:.1f}, "
+                f"MP4 {p['mp4']:.1f}, GIF {p['gif']:.1f}, PNG {p['png']:.1f}",
+            )
+        )
     for i, path in enumerate(written.values()):
         rows.append(("output files" if i == 0 else "", str(path)))
     width = max(len(k) for k, _ in rows)
     print()
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
-    if not getattr(model, "rise_enabled", False) and stood == 0:
+    if not getattr(model, "rise_enabled", False):
         print(
-            "\n  note: this scene runs with the rise controller off (it is partly working: see the README's status), "
-            "so no character stood back up; `rise = true` under [characters] in a copy of the scene turns it on."
+            "\n  note: the rise controller is off in this scene (rise = false under [characters]), so nobody who "
+            "falls gets back up."
         )
-    return 0
+    return summary
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from .model import RisePhase
-from .preview import PHASE_COLORS
+from .preview import UNKNOWN_COLOR, legend_entries, phase_color
+from .report import time_to_stand
 
 __all__ = ["plot_phase_timeline", "plot_success_by_height", "plot_time_to_stand"]
 
@@ -57,11 +58,12 @@ def plot_phase_timeline(path: str | os.PathLike, phase_history: np.ndarray, time
     t = np.asarray(times, dtype=np.float64)
     n = ph.shape[1] if ph.ndim == 2 else 0
     fig, ax = plt.subplots(figsize=(10, max(2.5, min(12.0, 0.25 * n + 1.5))))
-    cmap = ListedColormap([PHASE_COLORS[p] for p in RisePhase])
-    norm = BoundaryNorm(np.arange(len(RisePhase) + 1) - 0.5, len(RisePhase))
+    top = max(int(p) for p in RisePhase) + 1  # values past the enum (none expected) draw in UNKNOWN_COLOR
+    cmap = ListedColormap([phase_color(v) for v in range(top)] + [UNKNOWN_COLOR])
+    norm = BoundaryNorm(np.arange(top + 2) - 0.5, top + 1)
     t0, t1 = (float(t[0]), float(t[-1])) if len(t) else (0.0, 1.0)
     ax.imshow(
-        ph.T,
+        np.clip(ph, 0, top).T,
         aspect="auto",
         interpolation="nearest",
         cmap=cmap,
@@ -70,9 +72,9 @@ def plot_phase_timeline(path: str | os.PathLike, phase_history: np.ndarray, time
     )
     ax.set_xlabel("time [s]")
     ax.set_ylabel("character")
-    present = [p for p in RisePhase if (ph == p).any()]
+    present = [(label, color) for label, color, values in legend_entries() if np.isin(ph, values).any()]
     ax.legend(
-        handles=[Patch(color=PHASE_COLORS[p], label=p.name.lower()) for p in present],
+        handles=[Patch(color=color, label=label) for label, color in present],
         loc="upper left",
         bbox_to_anchor=(1.01, 1.0),
         frameon=False,
@@ -82,24 +84,23 @@ def plot_phase_timeline(path: str | os.PathLike, phase_history: np.ndarray, time
 
 
 def plot_time_to_stand(path: str | os.PathLike, metrics: dict, *, bins: int = 20) -> Path:
-    """Histogram of the time from falling to standing again (``time_stood - time_fallen``) [s].
+    """Histogram of the time to stand (from coming to rest, :func:`crowdrise.report.time_to_stand`) [s].
 
     Args:
         path: Output PNG.
-        metrics: Per-character metrics with ``time_fallen`` and ``time_stood`` (-1 = not reached).
+        metrics: Per-character metrics with ``time_fallen``, ``time_stood`` and optionally ``time_rested``
+            (-1 = not reached).
         bins: Histogram bins.
     """
     plt = _pyplot()
-    fallen = _valid(metrics["time_fallen"])
-    stood = _valid(metrics["time_stood"])
-    dt = stood - fallen
-    ok = np.isfinite(dt) & (dt >= 0.0)
+    dt = time_to_stand(metrics)
+    ok = np.isfinite(dt)
     fig, ax = plt.subplots(figsize=(6, 4))
     if ok.any():
-        ax.hist(dt[ok], bins=bins, color=PHASE_COLORS[RisePhase.STANDING], edgecolor="white")
-    n_fallen = int(np.isfinite(fallen).sum())
-    ax.set_title(f"Time to stand: {int(ok.sum())} of {n_fallen} fallen characters stood up")
-    ax.set_xlabel("time from fall to standing [s]")
+        ax.hist(dt[ok], bins=bins, color=phase_color(RisePhase.STANDING), edgecolor="white")
+    n_fallen = int(np.isfinite(_valid(metrics["time_fallen"])).sum())
+    ax.set_title(f"Time to stand: {int(ok.sum())} of {n_fallen} fallen characters stood back up")
+    ax.set_xlabel("time from coming to rest to standing [s]")
     ax.set_ylabel("characters")
     return _save(fig, path)
 
@@ -125,7 +126,7 @@ def plot_success_by_height(path: str | os.PathLike, metrics: dict, morphologies,
     rate = np.divide(ups, falls, out=np.full(bins, np.nan), where=falls > 0)
     fig, ax = plt.subplots(figsize=(6, 4))
     centers = 0.5 * (edges[:-1] + edges[1:])
-    ax.bar(centers, np.nan_to_num(rate), width=0.9 * (edges[1] - edges[0]), color=PHASE_COLORS[RisePhase.STANDING])
+    ax.bar(centers, np.nan_to_num(rate), width=0.9 * (edges[1] - edges[0]), color=phase_color(RisePhase.STANDING))
     for x, r, f in zip(centers, rate, falls, strict=True):
         ax.text(x, (0.0 if np.isnan(r) else r) + 0.02, f"n={f}", ha="center", fontsize=8)
     ax.set_ylim(0.0, 1.1)

@@ -76,9 +76,10 @@ class CharactersConfig:
     a random fallen configuration. 0–1."""
     drop_height: float = 0.3
     """Clearance of the lowest point of a dropped character above the ground at spawn [m]. 0.02–10."""
-    rise: bool = False
-    """Turn the rise controller on. Partly working: characters whose CoM is over their feet stand up; characters
-    lying flat do not yet get their feet under themselves (see the README)."""
+    rise: bool = True
+    """The rise controller: characters that come to rest on the ground try to get back up with their own joint
+    torques (Kenwright's phases 0-2); ``false`` leaves the fallen lying. Not every attempt succeeds: in the plaza
+    scene about half of the knocked-down crowd stands back up within 25 s."""
     crouched_fraction: float = 0.0
     """Share of the characters spawned crouched or folded forward with their hands reaching to the ground, in
     the rise's phase 1 (needs ``rise = true``). 0–1; with ``fallen_fraction`` at most 1 in total."""
@@ -120,12 +121,20 @@ class OutputConfig:
     """USD layout: ``"skel"`` (UsdSkel skeletons with bound meshes) or ``"rigid"`` (one Xform per body)."""
     preview: bool = True
     """Render the off-screen preview (PNG key frames and, if enabled, MP4 / GIF)."""
-    png_every: float = 1.0
-    """Preview PNG key frame interval [s of simulation]; 0 disables key frames. 0–3600."""
+    png_every: float = 5.0
+    """Preview PNG key frame interval [s of simulation]; 0 disables key frames (the final frame is always
+    written). 0–3600."""
     video: bool = True
     """Write ``preview.mp4``."""
     gif: bool = False
     """Write ``preview.gif``."""
+    preview_fps: float = 10.0
+    """Rate the preview samples frames at, and the rate the MP4 and GIF play at (real speed); rounded to a whole
+    number of simulation frames (10 and 20 also keep the GIF's 1/100 s frame times exact). 1–60."""
+    preview_size: tuple[int, int] = (1280, 720)
+    """Preview image ``[width, height]`` [pixels] of the MP4 and PNGs, side panel included. 160–3840 × 120–2160."""
+    gif_width: int = 800
+    """GIF width [pixels] (height keeps the aspect ratio). 160–3840."""
     metrics: bool = True
     """Write ``metrics.json`` / ``metrics.csv`` and the summary plots."""
 
@@ -153,8 +162,7 @@ class Scene:
     events: tuple[EventConfig, ...] = ()
     """Perturbations (``[[events]]`` array of tables)."""
     style: RiseStyle = field(default_factory=RiseStyle)
-    """Rise style (optional ``[style]`` table, :class:`crowdrise.config.RiseStyle`); used by the experimental
-    rise controller."""
+    """Rise style (optional ``[style]`` table, :class:`crowdrise.config.RiseStyle`); used by the rise controller."""
     output: OutputConfig = field(default_factory=OutputConfig)
     """Outputs (optional ``[output]`` table)."""
     path: str = ""
@@ -198,6 +206,12 @@ _STYLE_RANGES = {  # the ranges documented on crowdrise.config.RiseStyle
     "knee_swivel": (-0.6, 0.6),
     "elbow_swivel": (-0.8, 0.8),
     "tired": (0.0, 1.0),
+}
+_OUTPUT_RANGES = {
+    "png_every": (0.0, 3600.0),
+    "preview_fps": (1.0, 60.0),
+    "preview_size": ((160, 3840), (120, 2160)),
+    "gif_width": (160, 3840),
 }
 _MORPH_KEYS = {  # characters.<key> -> Morphology field
     "height": "height",
@@ -308,6 +322,21 @@ class _Table:
             self.fail(k, v, f"min must not exceed max; {allowed}")
         return (a, b)
 
+    def int_pair(self, k: str, default: tuple[int, int], first: tuple[int, int], second: tuple[int, int]):
+        """``[a, b]`` of integers, ``a`` within ``first`` and ``b`` within ``second``."""
+        if k not in self.data:
+            return default
+        v = self.raw(k)
+        allowed = (
+            f"expected [{_num_str(first[0])}–{_num_str(first[1])}, {_num_str(second[0])}–{_num_str(second[1])}] "
+            "(two integers)"
+        )
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in v)):
+            self.fail(k, v, allowed)
+        if not (first[0] <= v[0] <= first[1] and second[0] <= v[1] <= second[1]):
+            self.fail(k, v, allowed)
+        return (int(v[0]), int(v[1]))
+
     def vector(self, k: str, default: tuple, n: int, *, allow_2d: bool = False) -> tuple[float, ...]:
         if k not in self.data:
             return default
@@ -367,6 +396,8 @@ def _config(t: _Table, cls, ranges: dict, choices: dict | None = None, even: tup
             values[f.name] = t.number(f.name, default, lo, hi)
         elif isinstance(default, str):
             values[f.name] = t.string(f.name, default)
+        elif isinstance(default, tuple):
+            values[f.name] = t.int_pair(f.name, default, *ranges[f.name])
     t.done()
     return cls(**values)
 
@@ -466,7 +497,7 @@ def parse_scene(data: dict, file: str = "<scene>", default_name: str = "scene") 
     drive = _config(top.table("drive"), DriveConfig, _DRIVE_RANGES)
     detection = _config(top.table("detection"), DetectionConfig, _DETECTION_RANGES)
     style = _config(top.table("style"), RiseStyle, _STYLE_RANGES)
-    output = _config(top.table("output"), OutputConfig, {"png_every": (0.0, 3600.0)}, {"usd_layout": USD_LAYOUTS})
+    output = _config(top.table("output"), OutputConfig, _OUTPUT_RANGES, {"usd_layout": USD_LAYOUTS})
     raw_events = top.raw("events", [])
     if not isinstance(raw_events, list):
         top.fail("events", raw_events, "expected an array of tables ([[events]])")

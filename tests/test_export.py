@@ -236,7 +236,7 @@ def test_metrics_report_roundtrip(tmp_path, fake_model):
     chars = data["characters"]
     assert len(chars) == 3
     assert chars[0]["time_to_rest"] == pytest.approx(1.0)
-    assert chars[0]["time_to_stand"] == pytest.approx(3.5)
+    assert chars[0]["time_to_stand"] == pytest.approx(2.5)  # from coming to rest (1.5 s) to standing (4.0 s)
     assert chars[0]["success"] is True
     assert chars[1]["time_fallen"] is None and chars[1]["time_to_rest"] is None and chars[1]["success"] is None
     assert chars[2]["time_to_stand"] is None and chars[2]["success"] is False
@@ -247,7 +247,7 @@ def test_metrics_report_roundtrip(tmp_path, fake_model):
     assert summary["duration"] == 6.0
     with open(csv_path, newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 3 and rows[1]["time_to_rest"] == "" and float(rows[0]["time_to_stand"]) == pytest.approx(3.5)
+    assert len(rows) == 3 and rows[1]["time_to_rest"] == "" and float(rows[0]["time_to_stand"]) == pytest.approx(2.5)
     assert float(rows[2]["height"]) == pytest.approx(fake_model.morphologies[2].height)
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
 
@@ -270,3 +270,42 @@ def test_quarantined_character_is_hidden_and_left_out_of_the_ground(tmp_path, fa
     ground = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Ground"))
     xs = np.array(ground.GetPointsAttr().Get())[:, 0]
     assert xs.min() > -100.0, f"ground reaches x = {xs.min():.0f} m"
+
+
+def test_time_to_stand_counts_from_the_rest_that_led_to_the_stand():
+    """Time to stand starts at the rest; one that stood without resting, or rested only after it stood (a later
+    fall), counts from its fall; one that never stood has none."""
+    from crowdrise.report import time_to_stand
+
+    metrics = {
+        "time_fallen": np.array([1.0, 1.0, 2.0, 1.0, -1.0]),
+        "time_rested": np.array([3.0, -1.0, 9.0, 3.0, -1.0]),
+        "time_stood": np.array([8.0, 2.5, 4.0, -1.0, -1.0]),
+    }
+    dt = time_to_stand(metrics)
+    np.testing.assert_allclose(dt[:3], [5.0, 1.5, 2.0])
+    assert np.isnan(dt[3:]).all()
+
+
+def test_summary_says_who_is_still_down(fake_model):
+    """The crowd summary counts the fallen, those who stood back up, their median time to stand from rest, and
+    names the characters still down at the end by index and by phase label."""
+    from crowdrise.model import phase_label
+    from crowdrise.report import character_records, summarize
+
+    model = make_fake_model(4)
+    model.initial_phase = np.array([RisePhase.STANDING] * 3 + [RisePhase.CRAWLING])
+    metrics = {
+        "time_fallen": np.array([1.0, 1.0, 1.0, -1.0]),
+        "time_rested": np.array([3.0, 4.0, 3.5, -1.0]),
+        "time_stood": np.array([6.0, 10.0, -1.0, -1.0]),
+    }
+    final = np.array([RisePhase.STANDING, RisePhase.STANDING, RisePhase.SETTLING, RisePhase.STANDING])
+    summary = summarize(character_records(model, metrics, final_phase=final))
+    assert (summary["fallen"], summary["stood_up"]) == (3, 2)
+    assert summary["median_time_to_stand"] == pytest.approx(4.5)  # 3.0 s and 6.0 s from rest
+    assert summary["time_to_stand_range"] == pytest.approx([3.0, 6.0])
+    assert summary["still_down"] == 1 and summary["still_down_characters"] == [2]
+    assert summary["still_down_phases"] == {phase_label(RisePhase.SETTLING): 1}
+    assert summary["standing_at_end"] == 3
+    assert (summary["started_rising"], summary["started_rising_stood"]) == (1, 1)

@@ -65,6 +65,13 @@ def test_preview_writer_outputs(tmp_path):
     assert out["mp4"].stat().st_size > 1000
     gif = Image.open(out["gif"])
     assert gif.size == (80, 48) and gif.n_frames == 4
+    # both play at the rate their frames were sampled at (real speed): 30 fps / stride 3 = 10 fps, stride 2 = 15 fps
+    assert gif.info["duration"] == pytest.approx(100.0)
+    import imageio
+
+    with imageio.get_reader(out["mp4"], format="FFMPEG") as reader:
+        assert reader.get_meta_data()["fps"] == pytest.approx(15.0)
+    assert w.frames_rendered == 8  # frames 0, 2, ..., 10 for the MP4, 3 and 9 for the GIF: each rendered once
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         ["preview.mp4", "preview.gif", *[p.name for p in w.pngs]]
     )
@@ -132,3 +139,78 @@ def test_real_simulation_end_to_end(tmp_path):
     head = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(10))[3])[3, :3]
     np.testing.assert_allclose(head, poses[-1][1, 3, 0:3], atol=1e-4)
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "preview.mp4").exists() and preview.pngs
+
+
+def test_phase_colors_and_legend_cover_every_phase():
+    """Every phase has a colour and a legend row named by phase_label; values no group covers are grey."""
+    from crowdrise.model import phase_label
+    from crowdrise.preview import PHASE_COLORS, UNKNOWN_COLOR, legend_entries, phase_color
+
+    phases = [p for p in RisePhase if p != RisePhase.NONE]
+    assert set(PHASE_COLORS) == set(RisePhase)
+    rows = legend_entries()
+    assert sorted(v for _, _, values in rows for v in values) == sorted(int(p) for p in phases)
+    assert {label for label, _, _ in rows} == {phase_label(p) for p in phases}
+    assert len({color for _, color, _ in rows}) == len(rows)  # sub-phases get their own shade
+    assert phase_color(RisePhase.FALLING) == "#e53935"  # red: the tests below look for it
+    assert phase_color(999) == UNKNOWN_COLOR
+
+
+def _scene_box_ok(renderer, q, phase=None):
+    """Whether every mesh vertex of every frame projects inside the 3D view (left of the panel)."""
+    w, h = renderer.scene_size
+    for k in range(len(q)):
+        keep = slice(None)
+        if phase is not None:
+            live = np.repeat(phase[k] != RisePhase.QUARANTINED, 14)
+            keep = live[renderer._vertex_body]
+        px = renderer.project(renderer._world_points(q[k])[keep])
+        if not (np.isfinite(px).all() and (px[:, 0] >= 0).all() and (px[:, 0] < w).all()):
+            return False
+        if not ((px[:, 1] >= 0).all() and (px[:, 1] < h).all()):
+            return False
+    return True
+
+
+def test_camera_frames_the_whole_run(tmp_path):
+    """The writer fits the camera to every frame it keeps: a crowd that spreads and drifts stays inside the 3D
+    view for the whole run (none of it under the side panel), a character parked far away in quarantine is left
+    out, and the crowd still fills a good part of the view."""
+    from crowdrise.preview import PreviewRenderer, PreviewWriter
+
+    model = make_fake_model(6, fps=30.0)
+    frames, q, phase = make_synthetic_recording(model, frames=30)
+    q[..., 0] += np.linspace(0.0, 1.0, 30)[:, None, None] * np.arange(6)[None, :, None] * 1.5  # spreading out
+    q[..., 1] -= np.linspace(0.0, 3.0, 30)[:, None, None]
+    phase[20:, 5] = RisePhase.QUARANTINED
+    q[20:, 5, :, 0] -= 1000.0  # parked, as freeze_quarantined does
+    r = PreviewRenderer(model, (320, 180))
+    w = PreviewWriter(model, tmp_path, renderer=r, video_fps=10, gif_fps=None, png_every=None)
+    w.write_chunk(frames, q, phase)
+    assert w.frames_pending == 10 and w.frames_rendered == 0  # kept until the end, then framed
+    w.finish()
+    assert w.frames_rendered == 10
+    assert r.scene_size[0] < r.size[0]  # the panel takes the right-hand side
+    assert _scene_box_ok(r, q[::3], phase[::3])
+    live = r._world_points(q[0])[r._vertex_body < 5 * 14]
+    px = r.project(live)
+    spread = np.ptp(px[:, 0]) + np.ptp(r.project(r._world_points(q[27])[r._vertex_body < 5 * 14])[:, 0])
+    assert spread > 0.5 * r.scene_size[0]  # not zoomed out to the parking spot
+    r.close()
+
+
+def test_panel_shows_phase_counts_outside_the_scene():
+    """The side panel is drawn right of the 3D view, and its content follows the phases."""
+    from crowdrise.preview import PreviewRenderer
+
+    model = make_fake_model(3)
+    r = PreviewRenderer(model, (480, 270), title="t")
+    q = rest_body_q(model)
+    standing = r.render_frame(q, np.full(3, RisePhase.STANDING), 0.0)
+    down = r.render_frame(q, np.array([RisePhase.FALLING, RisePhase.RESTING, RisePhase.STANDING]), 1.0)
+    sw = r.scene_size[0]
+    diff = np.abs(standing.astype(int) - down.astype(int)).max(axis=2) > 30
+    assert diff[:, sw:].any()  # counts, tallies and chart changed in the panel
+    state = r.panel_state(np.array([RisePhase.STANDING, RisePhase.RESTING, RisePhase.STANDING]), 2.0)
+    assert state["tallies"] == (2, 1, 1)  # on their feet, down, back up after being down
+    r.close()

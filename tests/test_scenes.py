@@ -37,6 +37,23 @@ def test_packaged_scene_loads(name):
 
 
 @pytest.mark.parametrize("name", scene_names())
+def test_packaged_scene_runs_long_enough_to_see_the_rise(name):
+    """The rise is on everywhere, and each scene lasts past its last perturbation long enough for the knocked-down
+    to come to rest (~3 s), make a rise attempt (~4-5 s) and hold it for the 2 s stood-up check."""
+    s = load_scene(name)
+    assert s.characters.rise
+    last = max((e.time for e in s.events), default=0.0)
+    assert s.duration >= last + 10.0
+
+
+def test_rise_is_on_by_default(tmp_path):
+    import crowdrise as cr
+
+    assert load_scene(write(tmp_path, BASE)).characters.rise
+    assert cr.CrowdBuilder().rise
+
+
+@pytest.mark.parametrize("name", scene_names())
 def test_packaged_scene_builds_and_steps(name):
     s = load_scene(name)
     model = build_scene(s, device="cpu", characters=4)
@@ -62,6 +79,13 @@ def test_defaults_match_configs(tmp_path):
 
     assert s.physics == PhysicsConfig()
     assert dataclasses.is_dataclass(s.output) and s.output.usd
+    assert s.output.preview_size == (1280, 720) and s.output.preview_fps == 10.0
+
+
+def test_preview_keys(tmp_path):
+    text = BASE + "[output]\npreview_fps = 20.0\npreview_size = [960, 540]\ngif_width = 640\n"
+    out = load_scene(write(tmp_path, text)).output
+    assert (out.preview_fps, out.preview_size, out.gif_width) == (20.0, (960, 540), 640)
 
 
 @pytest.mark.parametrize(
@@ -81,6 +105,11 @@ def test_defaults_match_configs(tmp_path):
         ('[[events]]\nkind = "push"\ntime = 0.5\ncharacter = 9\n', "events[0].character"),
         ('[[events]]\nkind = "trip"\ntime = 0.5\nbody = "chest"\n', "events[0].body"),
         ('[output]\nusd_layout = "flat"\n', "output.usd_layout"),
+        ("[output]\npreview_fps = 0.0\n", "output.preview_fps"),
+        ("[output]\npreview_size = [1280]\n", "output.preview_size"),
+        ("[output]\npreview_size = [1280.0, 720.0]\n", "output.preview_size"),
+        ("[output]\npreview_size = [100000, 720]\n", "output.preview_size"),
+        ("[output]\ngif_width = 20\n", "output.gif_width"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, extra, key):
@@ -101,7 +130,7 @@ def test_bad_values_name_the_key(tmp_path, extra, key):
         ("mass = 400", "characters.mass"),
         ('layout = "spiral"', "characters.layout"),
         ("fallen_fraction = 1.5", "characters.fallen_fraction"),
-        ("crouched_fraction = 0.5", "characters.crouched_fraction"),  # needs rise = true
+        ("rise = false\ncrouched_fraction = 0.5", "characters.crouched_fraction"),  # needs the rise
         ("rise = true\ncrouched_fraction = 0.7\nfallen_fraction = 0.5", "characters.crouched_fraction"),
         ('rise = "yes"', "characters.rise"),
     ],
