@@ -102,7 +102,32 @@ def _parser() -> argparse.ArgumentParser:
         description="Validate a scene file (or packaged scene name); exit code 2 on error.",
     )
     val.add_argument("file", help="scene .toml file or packaged scene name")
+    _add_tune_parser(sub)
     return p
+
+
+def _add_tune_parser(sub):
+    from .tune import DEFAULT_TUNED, TuneConfig
+
+    d = TuneConfig()
+    t = sub.add_parser(
+        "tune",
+        help="search the rise parameters on fallen trials (CMA-ES; GPU)",
+        description="Population search (CMA-ES) over rise parameters, each a base value plus a linear term in the "
+        "body's normalised features, on fresh fallen trials with the scenes' body proportions every generation. "
+        'Writes a parameter file (TOML with provenance) a scene names with rise_params = "FILE".',
+    )
+    t.add_argument("--out", required=True, metavar="FILE", help="parameter file to write")
+    t.add_argument("--params", default=",".join(DEFAULT_TUNED), help="comma-separated rise parameters to search")
+    t.add_argument("--features", default=",".join(d.features), help="body features the parameters depend on ('' none)")
+    t.add_argument("--population", type=int, default=d.population, help=f"candidates per generation ({d.population})")
+    t.add_argument("--trials", type=int, default=d.trials, help=f"trials per candidate ({d.trials})")
+    t.add_argument("--generations", type=int, default=d.generations, help=f"generations ({d.generations})")
+    t.add_argument("--seconds", type=float, default=d.seconds, help=f"most sim time per generation ({d.seconds})")
+    t.add_argument("--seed", type=int, default=d.seed, help="optimizer seed")
+    t.add_argument("--device", default=d.device, help=f"Warp device ({d.device})")
+    t.add_argument("--checkpoint", metavar="FILE", help="checkpoint file (default: OUT.ckpt)")
+    t.add_argument("--resume", action="store_true", help="continue from the checkpoint")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_validate(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "tune":
+            return _cmd_tune(args)
         parser.print_help()
         return 2
     except (CliError, SceneError) as e:
@@ -127,6 +154,29 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ncrowdrise: interrupted", file=sys.stderr)
         return 130
+
+
+def _cmd_tune(args) -> int:
+    from .tune import TuneConfig, tune
+
+    cfg = TuneConfig(
+        params=tuple(p for p in args.params.split(",") if p),
+        features=tuple(f for f in args.features.split(",") if f),
+        population=args.population,
+        trials=args.trials,
+        generations=args.generations,
+        seconds=args.seconds,
+        seed=args.seed,
+        device=args.device,
+    )
+    try:
+        cfg.validate()
+        _check_device(args.device)
+        tune(cfg, args.out, checkpoint=args.checkpoint, resume=args.resume, log=lambda s: print(s, flush=True))
+    except (ValueError, FileNotFoundError) as e:
+        raise CliError(str(e)) from e
+    print(f"wrote {args.out}")
+    return 0
 
 
 # ---------------------------------------------------------------------------------------------- scenes / validate
@@ -322,7 +372,7 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
                 png_every=o.png_every if o.png_every > 0 else None,
                 video_fps=o.preview_fps if o.video else None,
                 gif_fps=o.preview_fps if o.gif else None,
-                gif_width=o.gif_width,
+                gif_scale=o.gif_scale,
                 png_times=[frames / fps],  # always a key frame of the final state
             )
             sinks.append(watch.timed_sink("preview chunks", prev))
@@ -368,6 +418,7 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
         if prev is not None:
             with watch.stage("preview"):
                 written.update(prev.finish(progress=_render_progress))
+                prev.renderer.close()
             sys.stderr.write("\n")
             if prev.pngs:
                 written["png"] = prev.pngs[0].parent / f"preview_*.png ({len(prev.pngs)})"

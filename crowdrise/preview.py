@@ -123,6 +123,20 @@ def _on_feet_values() -> np.ndarray:
     return np.array([int(p) for p in RisePhase if _group_name(p) == "STANDING"], dtype=np.int64)
 
 
+_MIN_PANEL_WIDTH = 200
+"""Narrowest side panel [pixels] in a shrunk frame (its labels stay readable)."""
+
+
+def _shrink(img: np.ndarray, k: int) -> np.ndarray:
+    """Box-averages an RGB image down by the whole factor ``k`` (edge rows / columns past a multiple of k dropped;
+    height and width kept even for video)."""
+    from PIL import Image
+
+    h, w = img.shape[0] // k, img.shape[1] // k
+    h, w = max(2, h // 2 * 2), max(2, w)
+    return np.asarray(Image.fromarray(np.ascontiguousarray(img[: h * k, : w * k])).reduce(k))
+
+
 def _import_pyvista():
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
@@ -511,34 +525,28 @@ class PreviewRenderer:
         tallies = (int(on_feet.sum()), int((~on_feet).sum()), int((on_feet & self._ever_down).sum()))
         return {"time": float(time), "counts": counts, "tallies": tallies}
 
-    def compose(self, scene: np.ndarray, state: dict, width: int | None = None) -> np.ndarray:
-        """The image: ``scene`` (from :meth:`render_scene`) with the panel to its right, at ``width`` pixels
-        wide (default: :attr:`size`; the panel is drawn at that size, so its text stays sharp)."""
+    def compose(self, scene: np.ndarray, state: dict, scale: int = 1) -> np.ndarray:
+        """The image: ``scene`` (from :meth:`render_scene`) with the panel to its right.
+
+        Args:
+            scene: The 3D view, shape (height, scene width, 3).
+            state: From :meth:`panel_state`.
+            scale: Whole factor to shrink by (the GIF's smaller frames): the 3D view is box-averaged, the panel is
+                drawn at the smaller size, no narrower than :data:`_MIN_PANEL_WIDTH` so its text stays legible.
+        """
+        k = max(1, int(scale))
+        small = scene if k == 1 else _shrink(scene, k)
         if not self.panel_width:
-            if width is None or width == self.size[0]:
-                return scene.copy()
-            from PIL import Image
-
-            h = max(2, round(scene.shape[0] * width / scene.shape[1]) // 2 * 2)
-            return np.asarray(Image.fromarray(scene).resize((width, h), Image.BILINEAR))
-        W, H = self.size
-        if width is None or width == W:
-            w, h, sw = W, H, self.scene_size[0]
-            small = scene
-        else:
-            from PIL import Image
-
-            w = max(2, int(width) // 2 * 2)
-            h = max(2, round(H * w / W) // 2 * 2)
-            sw = max(2, round(self.scene_size[0] * w / W))
-            small = np.asarray(Image.fromarray(scene).resize((sw, h), Image.BILINEAR))
-        panel = self._panels.get((w, h))
+            return small.copy() if k == 1 else small
+        h, sw = small.shape[:2]
+        pw = self.panel_width if k == 1 else max(self.panel_width // k, min(self.panel_width, _MIN_PANEL_WIDTH))
+        panel = self._panels.get((pw, h))
         if panel is None:
-            panel = self._panels[(w, h)] = _Panel((w - sw, h), self.entries, self.title, self.subtitle)
+            panel = self._panels[(pw, h)] = _Panel((pw, h), self.entries, self.title, self.subtitle)
         duration = self.duration if self.duration else (self._hist_t[-1] if self._hist_t else 0.0)
         hist = (np.asarray(self._hist_t), np.asarray(self._hist_counts).reshape(-1, len(self.entries)))
         side = panel.draw(state["time"], duration, state["counts"], state["tallies"], self.model.character_count, hist)
-        out = np.empty((h, w, 3), dtype=np.uint8)
+        out = np.empty((h, sw + pw, 3), dtype=np.uint8)
         out[:, :sw] = small
         out[:, sw:] = side
         return out
@@ -601,13 +609,13 @@ class PreviewWriter:
     Args:
         model: The :class:`~crowdrise.model.CrowdModel`.
         out_dir: Output directory (created if missing).
-        renderer: A :class:`PreviewRenderer` (default: one at ``size``).
+        renderer: A :class:`PreviewRenderer` (default: one at ``size``, closed by :meth:`finish`).
         size: Image size when creating the renderer.
         fps: Frames per second of the recording (default: the model's).
         video_fps: Rate frames are sampled at for the MP4 (rounded to a whole recording-frame stride; the file
             plays at that sampled rate, real speed); ``None`` disables the MP4.
         gif_fps: The same for the GIF (GIF frame times are whole hundredths of a second); ``None``: no GIF.
-        gif_width: GIF width [pixels] (height keeps the aspect ratio; the panel is drawn at that size).
+        gif_scale: GIF frames are the image shrunk by this whole factor (the panel drawn at the smaller size).
         png_every: Write a PNG key frame every this many seconds of simulation (``None``: none).
         png_times: Simulation times [s] at which to write PNG key frames (the first frame at or after each).
         name: Base name of the outputs: ``<name>.mp4``, ``<name>.gif``, ``<name>_<frame>.png``.
@@ -624,7 +632,7 @@ class PreviewWriter:
         fps: float | None = None,
         video_fps: float | None = 10.0,
         gif_fps: float | None = 10.0,
-        gif_width: int = 800,
+        gif_scale: int = 2,
         png_every: float | None = 5.0,
         png_times: Iterable[float] = (),
         name: str = "preview",
@@ -633,12 +641,13 @@ class PreviewWriter:
         self.model = model
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._owns_renderer = renderer is None
         self.renderer = renderer or PreviewRenderer(model, size)
         self.fps = float(fps if fps is not None else model.physics_config.fps)
         self.name = name
         self._video_stride = None if video_fps is None else max(1, round(self.fps / video_fps))
         self._gif_stride = None if gif_fps is None else max(1, round(self.fps / gif_fps))
-        self.gif_width = int(gif_width)
+        self.gif_scale = max(1, int(gif_scale))
         self._png_stride = None if png_every is None else max(1, round(png_every * self.fps))
         self._png_frames = sorted({int(np.ceil(t * self.fps - 1e-6)) for t in png_times})
         self.max_buffer_bytes = int(max_buffer_bytes)
@@ -736,7 +745,7 @@ class PreviewWriter:
             self.timings["mp4"] += t3 - t2
             t2 = t3
         if gif:
-            self._append_gif(r.compose(scene, state, width=self.gif_width))
+            self._append_gif(r.compose(scene, state, scale=self.gif_scale))
             t3 = _time.perf_counter()
             self.timings["gif"] += t3 - t2
             t2 = t3
@@ -807,6 +816,8 @@ class PreviewWriter:
             os.replace(tmp, out["gif"])
             self._gif_frames = []
             self.timings["gif"] += _time.perf_counter() - t0
+        if self._owns_renderer:
+            self.renderer.close()
         return out
 
     def abort(self):

@@ -133,8 +133,9 @@ class OutputConfig:
     number of simulation frames (10 and 20 also keep the GIF's 1/100 s frame times exact). 1–60."""
     preview_size: tuple[int, int] = (1280, 720)
     """Preview image ``[width, height]`` [pixels] of the MP4 and PNGs, side panel included. 160–3840 × 120–2160."""
-    gif_width: int = 800
-    """GIF width [pixels] (height keeps the aspect ratio). 160–3840."""
+    gif_scale: int = 2
+    """The GIF's frames are the preview image shrunk by this whole factor (its side panel is drawn at the smaller
+    size, at least 200 pixels wide so the text stays readable). 1–8."""
     metrics: bool = True
     """Write ``metrics.json`` / ``metrics.csv`` and the summary plots."""
 
@@ -211,7 +212,7 @@ _OUTPUT_RANGES = {
     "png_every": (0.0, 3600.0),
     "preview_fps": (1.0, 60.0),
     "preview_size": ((160, 3840), (120, 2160)),
-    "gif_width": (160, 3840),
+    "gif_scale": (1, 8),
 }
 _MORPH_KEYS = {  # characters.<key> -> Morphology field
     "height": "height",

@@ -54,7 +54,7 @@ def test_preview_writer_outputs(tmp_path):
         renderer=PreviewRenderer(model, (160, 96)),
         video_fps=15,
         gif_fps=10,
-        gif_width=80,
+        gif_scale=2,
         png_every=None,
         png_times=(0.0, 0.25),
     )
@@ -64,7 +64,7 @@ def test_preview_writer_outputs(tmp_path):
     assert [p.name for p in w.pngs] == ["preview_000000.png", "preview_000008.png"]
     assert out["mp4"].stat().st_size > 1000
     gif = Image.open(out["gif"])
-    assert gif.size == (80, 48) and gif.n_frames == 4
+    assert gif.size == (100, 48) and gif.n_frames == 4  # the 3D view halved, the panel kept 40 px wide
     # both play at the rate their frames were sampled at (real speed): 30 fps / stride 3 = 10 fps, stride 2 = 15 fps
     assert gif.info["duration"] == pytest.approx(100.0)
     import imageio
@@ -214,3 +214,25 @@ def test_panel_shows_phase_counts_outside_the_scene():
     state = r.panel_state(np.array([RisePhase.STANDING, RisePhase.RESTING, RisePhase.STANDING]), 2.0)
     assert state["tallies"] == (2, 1, 1)  # on their feet, down, back up after being down
     r.close()
+
+
+def test_writer_streams_past_its_buffer(tmp_path):
+    """Past max_buffer_bytes the kept frames are rendered (camera fit to them) and later ones as they come."""
+    from crowdrise.preview import PreviewRenderer, PreviewWriter
+
+    model = make_fake_model(2, fps=30.0)
+    frames, q, phase = make_synthetic_recording(model, frames=24)
+    w = PreviewWriter(
+        model,
+        tmp_path,
+        renderer=PreviewRenderer(model, (160, 96)),
+        video_fps=10,
+        gif_fps=None,
+        png_every=None,
+        max_buffer_bytes=3 * q[0].nbytes,
+    )
+    w.write_chunk(frames[:12], q[:12], phase[:12])
+    assert w.frames_pending == 0 and w.frames_rendered == 4  # frames 0, 3, 6, 9: over the budget at the 4th
+    w.write_chunk(frames[12:], q[12:], phase[12:])
+    assert w.frames_rendered == 8
+    assert w.finish()["mp4"].stat().st_size > 500

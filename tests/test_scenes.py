@@ -83,9 +83,9 @@ def test_defaults_match_configs(tmp_path):
 
 
 def test_preview_keys(tmp_path):
-    text = BASE + "[output]\npreview_fps = 20.0\npreview_size = [960, 540]\ngif_width = 640\n"
+    text = BASE + "[output]\npreview_fps = 20.0\npreview_size = [960, 540]\ngif_scale = 3\n"
     out = load_scene(write(tmp_path, text)).output
-    assert (out.preview_fps, out.preview_size, out.gif_width) == (20.0, (960, 540), 640)
+    assert (out.preview_fps, out.preview_size, out.gif_scale) == (20.0, (960, 540), 3)
 
 
 @pytest.mark.parametrize(
@@ -109,7 +109,7 @@ def test_preview_keys(tmp_path):
         ("[output]\npreview_size = [1280]\n", "output.preview_size"),
         ("[output]\npreview_size = [1280.0, 720.0]\n", "output.preview_size"),
         ("[output]\npreview_size = [100000, 720]\n", "output.preview_size"),
-        ("[output]\ngif_width = 20\n", "output.gif_width"),
+        ("[output]\ngif_scale = 0\n", "output.gif_scale"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, extra, key):
