@@ -31,10 +31,8 @@ import warp as wp
 import crowdrise as cr
 from crowdrise.kernels.phases import on_feet
 from crowdrise.phases import STANDING_PHASES
-from crowdrise.scene import crouch_pose
+from crowdrise.trials import PROPORTIONS, add_trial, draw_trials
 
-KINDS = ("push", "trip", "blast", "drop", "prone", "supine", "side")
-NOMINAL = cr.Morphology()
 STEPS = ("none", "roll", "push_up", "tuck", "phase1", "phase2", "stood_up")
 """How far a rise got (furthest step of any attempt): phase 0's roll to the front (ROLLING, ROLL_LANDING), its
 push-up onto hands and knees (PUSH_UP), its tuck of the feet under the body (TUCK), phase 1 (CRAWLING), phase 2
@@ -70,81 +68,22 @@ def _track_furthest(
     last_phase[c] = p
 
 
-# Body proportions a trial may draw: record / JSON key (also build()'s keyword and, dashed, the flag), the
-# Morphology field, what it scales, and the range the scenes draw. Each has a random stream of its own (the
-# table's order numbers them), so its default (1.0) leaves every other draw, and so every trial, as it was.
-PROPORTIONS = (
-    ("girth", "girth_scale", "limb and trunk thickness scale", "0.85,1.25"),
-    ("arm_scale", "arm_scale", "arm length scale", "0.95,1.05"),
-    ("leg_scale", "leg_scale", "leg length scale", "0.95,1.05"),
-)
-
-
 def build(
     trials: int,
     seed: int,
     device: str,
     start: str,
     spacing: float = 4.0,
-    girth=(1.0, 1.0),
-    arm_scale=(1.0, 1.0),
-    leg_scale=(1.0, 1.0),
+    rise_params=None,
+    **spans,
 ):
-    rng = np.random.default_rng(seed)
-    spans = {"girth": girth, "arm_scale": arm_scale, "leg_scale": leg_scale}
-    streams = {key: np.random.default_rng([seed, j + 1]) for j, (key, *_) in enumerate(PROPORTIONS)}
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True)
-    records = []
+    """The trials' crowd (separate worlds, on a grid ``spacing`` apart) and one record per trial."""
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True, rise_params=rise_params)
     cols = max(1, int(math.ceil(math.sqrt(trials))))
-    for i in range(trials):
-        height = NOMINAL.height * rng.uniform(0.8, 1.2)
-        mass = NOMINAL.mass * rng.uniform(0.7, 1.4)
-        scales = {key: float(streams[key].uniform(lo, hi)) if hi > lo else float(lo) for key, (lo, hi) in spans.items()}
-        morph = cr.Morphology(height=height, mass=mass, **{field: scales[key] for key, field, *_ in PROPORTIONS})
-        pos = (spacing * (i % cols), spacing * (i // cols))
-        heading = rng.uniform(-math.pi, math.pi)
-        kind = start if start in ("crouch", "phase1") else KINDS[i % len(KINDS)]
-        rec = {"trial": i, "kind": kind, "height_m": round(height, 4), "mass_kg": round(mass, 3)}
-        rec.update({key: round(v, 4) for key, v in scales.items()})
-        if kind == "crouch":
-            hip = rng.uniform(1.75, 2.0)
-            knee = hip - rng.uniform(0.25, 0.35)
-            pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "shoulder_flex_l": 1.5, "shoulder_flex_r": 1.5}
-            pose.update(hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee)
-            builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="lifting")
-            rec.update(hip_flex=round(hip, 3), knee=round(knee, 3))
-        elif kind == "phase1":
-            # hands reaching to the ground ahead of the feet, crouched or folded forward: phase 1 then phase 2
-            # (the same poses the scenes' crouched_fraction spawns)
-            pose = crouch_pose(rng)
-            builder.add_character(morph, position=pos, heading=heading, pose=pose, start_phase="crawling")
-            rec.update(
-                hip_flex=round(pose["hip_flex_l"], 3),
-                knee=round(pose["knee_l"], 3),
-                shoulder_flex=round(pose["shoulder_flex_l"], 3),
-            )
-        elif kind in ("prone", "supine", "side"):
-            builder.add_character(morph, position=pos, heading=heading, drop_height=0.05, lying=kind, seed=seed + i)
-        elif kind == "drop":
-            builder.add_character(
-                morph, position=pos, heading=heading, drop_height=rng.uniform(0.1, 0.6), seed=seed + i
-            )
-        else:
-            builder.add_character(morph, position=pos, heading=heading)
-            a = rng.uniform(-math.pi, math.pi)
-            d = np.array([math.cos(a), math.sin(a), 0.0])
-            scale = mass / NOMINAL.mass
-            if kind == "push":
-                builder.add_push(time=0.5, force=tuple(500.0 * scale * d), duration=0.2, character=i, body="chest")
-            elif kind == "trip":
-                builder.add_push(time=0.5, force=tuple(-400.0 * scale * d), duration=0.1, character=i, body="foot_l")
-                builder.add_push(time=0.5, force=tuple(300.0 * scale * d), duration=0.2, character=i, body="chest")
-            else:
-                center = (pos[0] - 0.8 * d[0], pos[1] - 0.8 * d[1], 0.3)
-                builder.add_blast(center=center, time=0.5, magnitude=60.0 * scale, radius=1.5, duration=0.15)
-            rec["direction_rad"] = round(a, 4)
-        records.append(rec)
-    return builder.finalize(device=device), records
+    drawn = draw_trials(trials, seed, start, spans)
+    for i, trial in enumerate(drawn):
+        add_trial(builder, trial, (spacing * (i % cols), spacing * (i // cols)), seed + i)
+    return builder.finalize(device=device), [t.record for t in drawn]
 
 
 def result_header(benchmark: str, device, model, seconds: float, seed: int, **first) -> dict:

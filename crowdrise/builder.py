@@ -16,7 +16,7 @@ from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import DOF_NAMES, LIMB_LENGTH_NAMES, Morphology, character_layout
 from .model import CrowdModel, EventKind, RisePhase
-from .rise_params import RiseParams
+from .rise_params import RiseParams, RiseParamSet, load_rise_params
 
 __all__ = ["CharacterSpec", "CrowdBuilder", "Event"]
 
@@ -45,7 +45,7 @@ class CharacterSpec:
     foot is flat, and the body is lowered onto the ground."""
     start_phase: str | None = None
     """``"lifting"``: start in the rise's phase 2 (e.g. from a crouch, the paper's arm-less rise)."""
-    rise_params: RiseParams | None = None
+    rise_params: RiseParams | RiseParamSet | None = None
     """Rise controller parameters of this character (None: the builder's)."""
 
 
@@ -63,10 +63,11 @@ class Event:
     radius: float = 0.0
 
 
-def _rise_params(value) -> RiseParams:
-    """A :class:`RiseParams` from what the builder accepts (None: the defaults)."""
-    if value is None or isinstance(value, RiseParams):
-        return value or RiseParams()
+def _rise_params(value) -> RiseParams | RiseParamSet:
+    """What the builder accepts as rise parameters, validated: a :class:`RiseParamSet` (body-dependent), a
+    :class:`RiseParams`, a mapping name → value, or a full row in column order."""
+    if isinstance(value, (RiseParams, RiseParamSet)):
+        return value
     if isinstance(value, Mapping):
         return RiseParams(value)
     return RiseParams.from_row(value)
@@ -91,7 +92,7 @@ class CrowdBuilder:
         style: RiseStyle | None = None,
         *,
         seed: int = 0,
-        rise_params: RiseParams | Mapping[str, float] | None = None,
+        rise_params: RiseParamSet | RiseParams | Mapping[str, float] | str | None = None,
         rise: bool = True,
         com_mapping: str = "whole_body",
     ):
@@ -99,6 +100,9 @@ class CrowdBuilder:
         self.drive = drive or DriveConfig()
         self.detection = detection or DetectionConfig()
         self.style = style or RiseStyle()
+        # the packaged tuned set unless told otherwise ("untuned", a file, a set or a mapping)
+        if rise_params is None or isinstance(rise_params, str):
+            rise_params = load_rise_params(rise_params)
         self.rise_params = _rise_params(rise_params)
         # The rise controller is experimental (see README): off unless asked for.
         self.rise = bool(rise)
@@ -110,6 +114,12 @@ class CrowdBuilder:
         self.characters: list[CharacterSpec] = []
         self.events: list[Event] = []
         self.rng = np.random.default_rng(seed)
+
+    def _rise_row(self, spec: CharacterSpec) -> np.ndarray:
+        params = spec.rise_params if spec.rise_params is not None else self.rise_params
+        if isinstance(params, RiseParamSet):
+            params = params.for_morphology(spec.morphology)
+        return params.row()
 
     @property
     def character_count(self) -> int:
@@ -128,7 +138,7 @@ class CrowdBuilder:
         lying: str | None = None,
         pose: dict[str, float] | None = None,
         start_phase: str | None = None,
-        rise_params: RiseParams | Mapping[str, float] | np.ndarray | None = None,
+        rise_params: RiseParamSet | RiseParams | Mapping[str, float] | np.ndarray | None = None,
     ) -> int:
         """Adds one character and returns its index.
 
@@ -323,7 +333,7 @@ class CrowdBuilder:
         model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
         model.dof_kp = arr([g[0] for g in gains])
         model.dof_kd = arr([g[1] for g in gains])
-        model.rise_params = arr(np.stack([(s.rise_params or self.rise_params).row() for s in self.characters]))
+        model.rise_params = arr(np.stack([self._rise_row(s) for s in self.characters]))
         model.style = arr([(s.style or self.style).values() for s in self.characters])
         model.rise_enabled = self.rise
         model.com_mapping = 1 if self.com_mapping == "whole_body" else 0

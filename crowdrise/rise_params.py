@@ -21,7 +21,17 @@ from enum import IntEnum
 
 import numpy as np
 
-__all__ = ["RISE_PARAMETERS", "RISE_PARAMETER_COUNT", "RiseParam", "RiseParamSpec", "RiseParams"]
+__all__ = [
+    "MORPHOLOGY_FEATURES",
+    "RISE_PARAMETERS",
+    "RISE_PARAMETER_COUNT",
+    "RiseParam",
+    "RiseParamSet",
+    "RiseParamSpec",
+    "RiseParams",
+    "load_rise_params",
+    "morphology_features",
+]
 
 
 @dataclass(frozen=True)
@@ -325,3 +335,141 @@ class RiseParams(Mapping):
 
     def __repr__(self) -> str:
         return f"RiseParams({self.changed()!r})"
+
+
+MORPHOLOGY_FEATURES = (
+    # name, what, centre, half span: feature = (value - centre) / half span, so the scenes' range maps to [-1, 1]
+    ("height", "standing height / 1.75 m", 1.0, 0.2),
+    ("mass", "mass / 70 kg", 1.05, 0.35),
+    ("girth", "girth_scale", 1.05, 0.2),
+    ("arm", "arm_scale", 1.0, 0.05),
+    ("leg", "leg_scale", 1.0, 0.05),
+    ("strength", "strength", 1.0, 0.5),
+)
+"""Normalised body features a tuned parameter may depend on linearly (:class:`RiseParamSet`)."""
+FEATURE_NAMES = tuple(f[0] for f in MORPHOLOGY_FEATURES)
+
+
+def morphology_features(morphology) -> dict[str, float]:
+    """The normalised :data:`MORPHOLOGY_FEATURES` of a :class:`~crowdrise.Morphology` (0 for the nominal body's
+    scales; ±1 at the edges of the scenes' ranges)."""
+    raw = {
+        "height": morphology.height / 1.75,
+        "mass": morphology.mass / 70.0,
+        "girth": morphology.girth_scale,
+        "arm": morphology.arm_scale,
+        "leg": morphology.leg_scale,
+        "strength": morphology.strength,
+    }
+    return {name: (raw[name] - centre) / half for name, _what, centre, half in MORPHOLOGY_FEATURES}
+
+
+class RiseParamSet:
+    """Rise parameters that may depend on the body: for each parameter, its base value plus a linear term in
+    the normalised :data:`MORPHOLOGY_FEATURES`, clamped to the parameter's range. This is what ``crowdrise tune``
+    writes and what a scene's ``rise_params`` file holds.
+
+    Args:
+        base: Base values (the defaults where not given).
+        slopes: parameter name → feature name → change of the parameter per unit of the feature.
+        provenance: Where the values came from (commit, device, date, generations, trial seeds, score).
+    """
+
+    def __init__(self, base=None, slopes=None, provenance=None, *, source: str = "RiseParamSet"):
+        self.base = base if isinstance(base, RiseParams) else RiseParams(base or {}, source=source)
+        self.slopes: dict[str, dict[str, float]] = {}
+        for name, terms in (slopes or {}).items():
+            if name not in _SPECS:
+                raise ValueError(f"{source}: slopes: unknown rise parameter {name!r}")
+            if not isinstance(terms, Mapping):
+                raise ValueError(f"{source}: slopes.{name}: expected a table of feature = slope")
+            for feature, value in terms.items():
+                if feature not in FEATURE_NAMES:
+                    raise ValueError(f"{source}: slopes.{name}: unknown feature {feature!r}; allowed: {', '.join(FEATURE_NAMES)}")
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                    raise ValueError(f"{source}: slopes.{name}.{feature} = {value!r}: expected a finite number")
+            self.slopes[name] = {f: float(v) for f, v in terms.items() if float(v) != 0.0}
+        self.provenance = dict(provenance or {})
+
+    def for_morphology(self, morphology) -> RiseParams:
+        """The parameters of one body (its features plugged into the linear terms, clamped to the ranges)."""
+        if not self.slopes:
+            return self.base
+        x = morphology_features(morphology)
+        values = dict(self.base)
+        for name, terms in self.slopes.items():
+            spec = _SPECS[name]
+            v = values[name] + sum(k * x[f] for f, k in terms.items())
+            values[name] = min(max(v, spec.lo), spec.hi)
+        return RiseParams(values)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> RiseParamSet:
+        """Reads a parameter file: ``[rise_params]`` (name = value), optional ``[slopes.<name>]`` (feature =
+        slope) and ``[provenance]``. Unknown names and out-of-range values fail naming the file and the key."""
+        path = os.fspath(path)
+        try:
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+        except (OSError, tomllib.TOMLDecodeError) as e:
+            raise ValueError(f"{path}: cannot read rise parameters: {e}") from e
+        unknown = set(data) - {"rise_params", "slopes", "provenance"}
+        if unknown:
+            raise ValueError(f"{path}: unknown table(s) {sorted(unknown)}; allowed: rise_params, slopes, provenance")
+        base = data.get("rise_params", {})
+        if not isinstance(base, dict):
+            raise ValueError(f"{path}: rise_params must be a table")
+        return cls(
+            RiseParams(base, source=f"{path}: [rise_params]"),
+            data.get("slopes", {}),
+            data.get("provenance", {}),
+            source=path,
+        )
+
+    def to_toml(self) -> str:
+        """The set as a parameter file's text (the changed base values, every slope, the provenance)."""
+        lines = []
+        if self.provenance:
+            lines.append("[provenance]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in self.provenance.items()]
+            lines.append("")
+        lines.append("[rise_params]")
+        for name, value in self.base.changed().items():
+            spec = _SPECS[name]
+            lines.append(f"{name} = {_toml_value(value)}  # {spec.unit}, default {spec.default:g}: {spec.meaning}")
+        for name, terms in self.slopes.items():
+            if terms:
+                lines += ["", f"[slopes.{name}]"] + [f"{f} = {_toml_value(k)}" for f, k in terms.items()]
+        return "\n".join(lines) + "\n"
+
+    def __repr__(self) -> str:
+        return f"RiseParamSet(base={self.base.changed()!r}, slopes={self.slopes!r})"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+TUNED_FILE = os.path.join(os.path.dirname(__file__), "data", "rise_params.toml")
+"""The tuned parameter set the package ships (``rise_params = "tuned"``)."""
+
+
+def load_rise_params(spec: str | os.PathLike | None = None, *, relative_to: str | None = None) -> RiseParamSet:
+    """The parameter set a name or file selects: ``"tuned"`` (or None: the packaged tuned set, the default),
+    ``"untuned"`` (the table's defaults), or a TOML file (a relative path is taken from ``relative_to``)."""
+    if spec is None or spec == "tuned":
+        return RiseParamSet.from_toml(TUNED_FILE) if os.path.exists(TUNED_FILE) else RiseParamSet()
+    if spec == "untuned":
+        return RiseParamSet()
+    path = os.fspath(spec)
+    if relative_to and not os.path.isabs(path):
+        path = os.path.join(relative_to, path)
+    return RiseParamSet.from_toml(path)

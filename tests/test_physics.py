@@ -29,7 +29,7 @@ RING = list(range(3, 9))  # a ring of six around a blast at 1.0 s
 
 @pytest.fixture(scope="module")
 def lab():
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(fps=FPS), seed=3)
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(fps=FPS), seed=3, rise=False)  # falls and rest, no rise
     builder.add_character(position=(0.0, 0.0))
     builder.add_character(position=(6.0, 0.0), drop_height=0.5, seed=11)
     builder.add_character(position=(12.0, 0.0))
