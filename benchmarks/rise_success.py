@@ -139,6 +139,12 @@ def main():
             help=f"{what} (Morphology.{field}): one value, or a range drawn uniformly per trial (the scenes draw "
             f"{scenes}); default 1.0",
         )
+    ap.add_argument(
+        "--rise-params",
+        default="tuned",
+        metavar="NAME|FILE",
+        help="rise parameters: tuned (the packaged set, default), untuned, or a parameter file",
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.trials < 1:
@@ -158,7 +164,11 @@ def main():
     wp.config.log_level = wp.LOG_WARNING
     device = wp.get_device(args.device)
     t0 = time.perf_counter()
-    model, records = build(args.trials, args.seed, args.device, args.start, **spans)
+    try:
+        params = cr.load_rise_params(args.rise_params)
+    except ValueError as e:
+        ap.error(str(e))
+    model, records = build(args.trials, args.seed, args.device, args.start, rise_params=params, **spans)
     build_s = time.perf_counter() - t0
     sim = cr.CrowdSimulator(model)
     n = model.character_count
@@ -224,6 +234,7 @@ def main():
             args.seconds,
             args.seed,
             start=args.start,
+            rise_params=args.rise_params,
             **{key: list(span) for key, span in spans.items()},
         ),
         "trials": len(records),

@@ -8,7 +8,7 @@ from .config import DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import BODY_NAMES, DOF_NAMES, Morphology, character_layout
 from .model import METRIC_NAMES, CrowdControl, CrowdModel, CrowdState, EventKind
 from .phases import PAPER_PHASE, RisePhase, phase_group, phase_label
-from .rise_params import RISE_PARAMETERS, RiseParam, RiseParams
+from .rise_params import RISE_PARAMETERS, RiseParam, RiseParams, RiseParamSet, load_rise_params
 from .simulator import CrowdSimulator
 
 __version__ = "0.1.0"
@@ -30,10 +30,12 @@ __all__ = [
     "Morphology",
     "PhysicsConfig",
     "RiseParam",
+    "RiseParamSet",
     "RiseParams",
     "RisePhase",
     "RiseStyle",
     "character_layout",
+    "load_rise_params",
     "phase_group",
     "phase_label",
 ]

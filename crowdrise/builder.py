@@ -333,6 +333,9 @@ class CrowdBuilder:
         model.dof_torque_limit = arr([lay.dof_torque_limit for lay in layouts])
         model.dof_kp = arr([g[0] for g in gains])
         model.dof_kd = arr([g[1] for g in gains])
+        model.character_style_phase = arr(
+            [np.random.default_rng([s.seed, 7]).uniform(0.0, 2.0 * math.pi) for s in self.characters]
+        )
         model.rise_params = arr(np.stack([self._rise_row(s) for s in self.characters]))
         model.style = arr([(s.style or self.style).values() for s in self.characters])
         model.rise_enabled = self.rise

@@ -138,6 +138,9 @@ class CrowdModel:
         self.rise_params: wp.array2d[float] | None = None
         """Per-character rise parameters, columns :class:`~crowdrise.RiseParam` (:data:`~crowdrise.RISE_PARAMETERS`:
         units and ranges there), shape (character_count, RISE_PARAMETER_COUNT)."""
+        self.character_style_phase: wp.array[float] | None = None
+        """Phase offset of the style layer's sway and look-around [rad], drawn from each character's seed,
+        shape (character_count,)."""
         self.style: wp.array2d[float] | None = None
         """Per-character style parameters, columns :data:`STYLE_NAMES`, shape (character_count, 10)."""
         self.com_mapping = 1

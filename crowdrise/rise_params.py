@@ -67,6 +67,8 @@ RISE_PARAMETERS: tuple[RiseParamSpec, ...] = (
     _p("knock_speed_roll_factor", 2.0, "1", 1.0, 3.0, "... times this in the roll, its landing and the push-up"),
     _p("roll_clear", 1.3, "m", 0.5, 3.0, "a standing or lifting pelvis nearer than this on the roll's side blocks it"),
     _p("roll_flip_max", 0.5, "1", 0.0, 0.9, "side-axis tilt up to which the lower side may lead the roll instead"),
+    _p("retry_backoff", 0.0, "s", 0.0, 3.0, "a resting body waits this long per failed attempt before the next (piles of retrying bodies)"),
+    _p("retry_flip_roll", 0.0, "1", 0.0, 1.0, "above 0.5, every second attempt leads its roll with the other side"),
     # -- phase 0: roll
     _p("roll_timeout", 6.0, "s", 2.0, 12.0, "the roll and the push-up each end the attempt after this long"),
     _p("roll_prep", 1.0, "s", 0.2, 3.0, "roll from the back: time to plant the leading foot before bridging off it"),

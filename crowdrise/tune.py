@@ -34,15 +34,13 @@ DEFAULT_TUNED = (
     "push_hand_out",
     "push_arm_ext",
     "push_chest_up",
-    "push_give_up",
     "tuck_hop_rate",
-    "tuck_swing",
     "tuck_up_hip",
     "tuck_down_hip",
     "tuck_arm_ext",
     "lift_rate",
-    "roll_land_max",
-    "crawl_arm_max",
+    "retry_backoff",
+    "retry_flip_roll",
 )
 """Parameters ``crowdrise tune`` searches unless told otherwise."""
 
@@ -62,7 +60,7 @@ class TuneConfig:
 
     params: tuple[str, ...] = DEFAULT_TUNED
     """Rise parameters searched (names of :data:`~crowdrise.RISE_PARAMETERS`)."""
-    features: tuple[str, ...] = ("height", "girth", "arm", "leg")
+    features: tuple[str, ...] = ("girth", "arm")
     """Body features each parameter may depend on linearly (empty: one value for every body)."""
     population: int = 32
     """Candidates per generation."""

@@ -72,8 +72,8 @@ def _update_characters(
     new_phase, rest_timer = generic_transitions(
         c, t, cfg, mdl, mem, m, phase, phase_time, rest_timer_in[c], body_q_in, phase_in, metrics_in, metrics_out
     )
-    # phase 0's clock runs through its sub-phases (its first tick counts from the previous phase's time)
-    attempt_time = phase_time
+    # phase 0's clock runs through its sub-phases from the tick the attempt starts
+    attempt_time = dt
     if in_phase0(phase) == 1:
         attempt_time = mem.attempt_clock[c] + dt
     new_phase, desired = rise_step(
@@ -87,10 +87,7 @@ def _update_characters(
         if new_phase == RisePhase.SETTLING:
             rest_timer = 0.0
     if in_phase0(new_phase) == 1:
-        if in_phase0(phase) == 1:
-            mem.attempt_clock[c] = attempt_time
-        else:
-            mem.attempt_clock[c] = 0.0
+        mem.attempt_clock[c] = attempt_time
     phase_out[c] = new_phase
     phase_time_out[c] = phase_time
     rest_timer_out[c] = rest_timer
@@ -169,6 +166,7 @@ def character_model(model) -> CharacterModel:
     mdl.stand_pelvis_height = model.character_stand_pelvis_height
     mdl.limb_length = model.character_limb_length
     mdl.style = model.style
+    mdl.style_phase = model.character_style_phase
     mdl.params = model.rise_params
     mdl.dof_kp = model.dof_kp
     mdl.dof_kd = model.dof_kd

@@ -20,10 +20,6 @@ from .types import CharacterModel, ControllerConfig, RiseWork, vec31
 
 wp.set_module_options({"enable_backward": False})
 
-STYLE_PHASE_SPREAD = wp.constant(1.37)
-"""Per-character phase offset of the style layer's sway and look-around [rad per character index]."""
-
-
 @wp.func
 def phase0_step(
     c: int,
@@ -130,7 +126,7 @@ def rise_step(
     if in_rise(new_phase) == 1:
         # style layer (§5.1): secondary sway and looking around on the trunk and head only, so the limbs'
         # primary balance constraints are untouched
-        phase_c = float(c) * STYLE_PHASE_SPREAD
+        phase_c = mdl.style_phase[c]  # drawn per character: its motion does not depend on its index
         sway = mdl.style[c, Style.SWAY] * wp.sin(p[c, RP.SWAY_FREQUENCY] * t + phase_c)
         look = mdl.style[c, Style.LOOK_AROUND] * wp.sin(p[c, RP.LOOK_FREQUENCY] * t + 2.0 * phase_c)
         desired[Dof.LUMBAR_BEND] = desired[Dof.LUMBAR_BEND] + sway

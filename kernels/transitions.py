@@ -60,15 +60,19 @@ def roll_side(
     m: Measurement,
     body_q: wp.array[wp.transform],
     phase_in: wp.array[wp.int32],
+    attempts: float,
 ):
     """Which side leads the roll (0 left, 1 right) and whether the roll may start (1) now.
 
     The upper side leads, so a body on its side rolls straight onto its front. In a shared world (prone
     bodies do not roll) the roll led by side s = ±1 turns the body about its long axis and travels toward -s:
     both directions are checked for people on their feet, a free one preferred, else the body rests until
-    one clears. It never rolls toward someone standing (a timed fallback that did knocked them over).
+    one clears. It never rolls toward someone standing (a timed fallback that did knocked them over). With
+    ``retry_flip_roll``, every second attempt starts from the other side (a retry that differs).
     """
     roll_top = int(m.side_axis[2] < 0.0)
+    if mdl.params[c, RP.RETRY_FLIP_ROLL] > 0.5 and int(attempts) % 2 == 1:
+        roll_top = 1 - roll_top
     go = int(1)
     prone = mdl.params[c, RP.PRONE_BELLY]
     clear_max = mdl.params[c, RP.ROLL_CLEAR]
@@ -108,6 +112,7 @@ def generic_transitions(
     """Advances the phase by the transitions every character has. Returns (new phase, rest timer [s])."""
     rest_timer = rest_timer_in
     new_phase = phase
+    attempts = metrics_in[c, Metric.ATTEMPTS]
     P = m.pelvis
     upright_h = UPRIGHT_PELVIS * m.stand_height
     if phase != RisePhase.QUARANTINED and (m.finite == 0 or m.max_lin > cfg.unstable_speed):
@@ -147,8 +152,8 @@ def generic_transitions(
         elif phase == RisePhase.RESTING:
             if rest_timer == 0.0 and m.max_lin > REST_DISTURBED * cfg.rest_linear_speed:
                 new_phase = RisePhase.SETTLING
-            elif cfg.rise_enabled != 0:
-                roll_top, go = roll_side(c, t, cfg, mdl, m, body_q, phase_in)
+            elif cfg.rise_enabled != 0 and phase_time >= mdl.params[c, RP.RETRY_BACKOFF] * attempts:
+                roll_top, go = roll_side(c, t, cfg, mdl, m, body_q, phase_in, attempts)
                 if go == 1:
                     new_phase = RisePhase.ROLLING
                     mem.roll_top[c] = roll_top

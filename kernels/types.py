@@ -37,6 +37,8 @@ class CharacterModel:
     """Limb lengths [m], columns ``Limb``, shape (character_count, 9)."""
     style: wp.array2d[float]
     """Style parameters, columns ``Style``, shape (character_count, 10)."""
+    style_phase: wp.array[float]
+    """Phase offset of the style layer's sway and look-around [rad], shape (character_count,)."""
     params: wp.array2d[float]
     """Rise parameters, columns ``crowdrise.RiseParam``, shape (character_count, RISE_PARAMETER_COUNT)."""
     dof_kp: wp.array2d[float]

@@ -313,10 +313,7 @@ def test_lift_rises_only_with_the_com_over_the_feet():
 
 # ------------------------------------------------------------------------------------------ batch invariance
 def _prone_run(rows: list[dict], seconds: float = 2.5):
-    # the style layer's sway and look-around run at a phase offset that grows with the character's index, so
-    # they are off here: this is about the parameter rows
-    still = cr.RiseStyle(sway=0.0, look_around=0.0)
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), style=still, seed=2, rise=True)
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=2, rise=True)
     for row in rows:
         builder.add_character(position=(0.0, 0.0), drop_height=0.05, lying="prone", seed=21, rise_params=row)
     sim = cr.CrowdSimulator(builder.finalize(device="cpu"))
