@@ -78,8 +78,8 @@ class CharactersConfig:
     """Clearance of the lowest point of a dropped character above the ground at spawn [m]. 0.02–10."""
     rise: bool = True
     """The rise controller: characters that come to rest on the ground try to get back up with their own joint
-    torques (Kenwright's phases 0-2); ``false`` leaves the fallen lying. Not every attempt succeeds: in the plaza
-    scene about half of the knocked-down crowd stands back up within 25 s."""
+    torques (Kenwright's phases 0-2); ``false`` leaves the fallen lying. Not every attempt succeeds; a run's
+    closing summary counts those who stood back up."""
     crouched_fraction: float = 0.0
     """Share of the characters spawned crouched or folded forward with their hands reaching to the ground, in
     the rise's phase 1 (needs ``rise = true``). 0–1; with ``fallen_fraction`` at most 1 in total."""
