@@ -197,7 +197,7 @@ def _scene_summary(s) -> str:
         f"duration     {s.duration:g} s at {s.physics.fps:g} fps, {s.physics.substeps} substeps, solver "
         f"{s.physics.solver}",
         f"characters   {ch.count} ({ch.layout}), height {ch.height[0]:g}–{ch.height[1]:g} m, mass "
-        f"{ch.mass[0]:g}–{ch.mass[1]:g} kg, {ch.fallen_fraction:.0%} dropped",
+        f"{ch.mass[0]:g}–{ch.mass[1]:g} kg, {ch.fallen_fraction:.0%} dropped, rise {'on' if ch.rise else 'off'}",
         f"events       {len(s.events)}"
         + ("" if not s.events else ": " + ", ".join(f"{e.kind} at {e.time:g} s" for e in s.events)),
     ]

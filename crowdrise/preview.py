@@ -128,8 +128,8 @@ _MIN_PANEL_WIDTH = 200
 
 
 def _shrink(img: np.ndarray, k: int) -> np.ndarray:
-    """Box-averages an RGB image down by the whole factor ``k`` (edge rows / columns past a multiple of k dropped;
-    height and width kept even for video)."""
+    """Box-averages an RGB image down by the whole factor ``k`` (rows and columns past a multiple of ``k`` are
+    dropped, and the height is kept even)."""
     from PIL import Image
 
     h, w = img.shape[0] // k, img.shape[1] // k
@@ -633,7 +633,7 @@ class PreviewWriter:
         video_fps: float | None = 10.0,
         gif_fps: float | None = 10.0,
         gif_scale: int = 2,
-        png_every: float | None = 5.0,
+        png_every: float | None = 1.0,
         png_times: Iterable[float] = (),
         name: str = "preview",
         max_buffer_bytes: int = 1 << 30,
@@ -715,7 +715,9 @@ class PreviewWriter:
         if not self._kept:
             return
         t0 = _time.perf_counter()
-        step = max(1, len(self._kept) // 600)  # a few hundred frames bound the crowd's path well enough
+        # a few hundred frames bound the crowd's path well enough; a huge crowd takes fewer (a few million bodies)
+        bodies = self.model.character_count * BODY_COUNT
+        step = max(1, len(self._kept) // 600, math.ceil(len(self._kept) * bodies / 4_000_000))
         sample = [*self._kept[::step], self._kept[-1]]
         self.renderer.fit_camera(np.stack([k[1] for k in sample]), np.stack([k[2] for k in sample]), margin=margin)
         self.timings["fit"] += _time.perf_counter() - t0
