@@ -8,10 +8,12 @@ limbs' and trunk's thickness, and the arms' and legs' length scales 1.0 unless `
 down by one of: a push from a random direction, a trip (the foot pulled back under a forward push), a radial
 blast, a drop from a random orientation, or lying prone, supine or on its side. The rise controller is on.
 A trial succeeds when the character *stood up* (pelvis ≥ 0.9 × standing height, torso within 15°, CoM over
-the feet, held 2 s — measured on the device). ``--start crouch`` instead spawns every character crouched in
-the rise's phase 2 (feet flat, hands free) and measures that phase alone; ``--start phase1`` spawns it
-crouched or folded forward with the hands reaching to the ground (phase 1, then phase 2). In those two modes
-success is: standing at the end, pelvis ≥ 0.9 × standing height, never fallen.
+the feet, held 2 s — measured on the device) after a rise; a trial whose body got back on its feet without
+resting or any rise phase caught itself: that outcome is counted apart (``caught_itself``) and left out of the
+success rate. Rise parameters: ``--rise-params`` (the packaged tuned set by default). ``--start crouch`` instead
+spawns every character crouched in the rise's phase 2 (feet flat, hands free) and measures that phase alone;
+``--start phase1`` spawns it crouched or folded forward with the hands reaching to the ground (phase 1, then
+phase 2). In those two modes success is: standing at the end, pelvis ≥ 0.9 × standing height, never fallen.
 
 Prints flat ``name.metric value`` lines and writes a JSON file with the summary and one record per trial.
 """
@@ -37,7 +39,6 @@ STEPS = ("none", "roll", "push_up", "tuck", "phase1", "phase2", "stood_up")
 """How far a rise got (furthest step of any attempt): phase 0's roll to the front (ROLLING, ROLL_LANDING), its
 push-up onto hands and knees (PUSH_UP), its tuck of the feet under the body (TUCK), phase 1 (CRAWLING), phase 2
 (LIFTING), standing after phase 2."""
-
 
 
 @wp.kernel
@@ -98,6 +99,17 @@ def result_header(benchmark: str, device, model, seconds: float, seed: int, **fi
         "seconds": seconds,
         "seed": seed,
     }
+
+
+def _commit() -> str:
+    """The checkout's commit (``unknown`` where git is not available, e.g. on the GPU machine)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False)
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
 
 
 def print_phase_counts(sim: cr.CrowdSimulator):
@@ -207,12 +219,23 @@ def main():
         rec["furthest_step"] = STEPS[int(reached[i])]
         rec["final_pelvis_ratio"] = round(float(pelvis[i] / stand_h[i]), 4)
         if args.start != "fallen":
-            ok = on_feet_now and rec["final_pelvis_ratio"] >= 0.9 and m["attempts"][i] == 0
+            # standing at the end, pelvis up, never fallen (a fall after standing up is a failure too)
+            ok = on_feet_now and rec["final_pelvis_ratio"] >= 0.9 and m["time_fallen"][i] < 0.0
             tts = float(first_standing[i]) if ok else None
         else:
             fell = m["time_fallen"][i] >= 0.0
+            caught = bool(fell and m["time_caught"][i] >= 0.0 and m["time_stood"][i] < 0.0)
             rec["fell"] = bool(fell)
-            ok = bool(fell and m["time_stood"][i] >= 0.0)
+            # a body that fell and got back on its feet without resting or any rise phase caught itself: its own
+            # outcome, not a rise (it needed none), so it is left out of the rise's trials
+            rec["outcome"] = (
+                "never_fell"
+                if not fell
+                else "rose"
+                if m["time_stood"][i] >= 0.0
+                else ("caught_itself" if caught else "down")
+            )
+            ok = rec["outcome"] == "rose"
             # time to stand: from coming to rest (the paper waits for rest) to the start of the 2 s stood hold;
             # a character that caught itself without ever resting counts from its fall
             t_from = m["time_rested"][i] if m["time_rested"][i] >= 0.0 else m["time_fallen"][i]
@@ -221,7 +244,7 @@ def main():
         rec["time_to_stand_s"] = None if tts is None else round(tts, 4)
         if tts is not None:
             times.append(tts)
-    valid = [r for r in records if r.get("fell", True)]
+    valid = [r for r in records if r.get("fell", True) and r.get("outcome") != "caught_itself"]
     successes = [r for r in valid if r["success"]]
     rise_t = np.array([r["rise_time"] for r in valid])
     bal = np.array([r["balanced_time"] for r in valid])
@@ -239,6 +262,7 @@ def main():
         ),
         "trials": len(records),
         "valid_trials": len(valid),
+        "caught_itself": sum(r.get("outcome") == "caught_itself" for r in records),
         "success_rate": len(successes) / max(1, len(valid)),
         "time_to_stand_median_s": float(np.median(times)) if times else None,
         "time_to_stand_p95_s": float(np.percentile(times, 95)) if times else None,
@@ -257,6 +281,7 @@ def main():
             for k, step in enumerate(STEPS)
             if k > 0
         },
+        "commit": _commit(),
         "build_s": build_s,
         "wall_s": wall,
         "records": records,

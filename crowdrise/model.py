@@ -50,8 +50,11 @@ METRIC_NAMES = (
     "support_slip",
     "limit_violation_time",
     "time_quarantined",
+    "time_caught",
 )
-"""Columns of :attr:`CrowdState.metrics`. Times are simulation times [s] (-1 = not yet)."""
+"""Columns of :attr:`CrowdState.metrics`. Times are simulation times [s] (-1 = not yet). ``time_stood`` is the
+start of the first 2 s stood-up hold after a fall that a rise ended (phase 2 handed over to standing);
+``time_caught`` the same hold for a body that got back on its feet without a rise (it caught itself)."""
 
 
 class CrowdModel:

@@ -145,7 +145,7 @@ def evaluate(sets: list[RiseParamSet], cfg: TuneConfig, trial_seed: int, progres
     model = builder.finalize(device=cfg.device)
     sim = CrowdSimulator(model)
     fps = model.physics_config.fps
-    col = {name: i for i, name in enumerate(("time_fallen", "time_rested", "time_stood"))}
+    col = {name: i for i, name in enumerate(("time_fallen", "time_rested", "time_stood", "time_caught"))}
     from .model import METRIC_NAMES
 
     idx = [METRIC_NAMES.index(k) for k in col]
@@ -153,9 +153,9 @@ def evaluate(sets: list[RiseParamSet], cfg: TuneConfig, trial_seed: int, progres
         for _ in range(int(fps)):
             sim.step_frame()
         m = sim.state.metrics.numpy()[:, idx]
-        fallen, rested, stood = m[:, 0], m[:, 1], m[:, 2]
+        fallen, rested, stood, caught = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
         t_from = np.where(rested >= 0.0, rested, fallen)
-        decided = (stood >= 0.0) | ((fallen < 0.0) & (sim.time > 3.0))
+        decided = (stood >= 0.0) | (caught >= 0.0) | ((fallen < 0.0) & (sim.time > 3.0))
         decided |= (fallen >= 0.0) & (t_from >= 0.0) & (sim.time > t_from + SUCCESS_WINDOW + STAND_HOLD)
         if progress:
             progress(sim.time, int(decided.sum()), n)
@@ -167,7 +167,8 @@ def evaluate(sets: list[RiseParamSet], cfg: TuneConfig, trial_seed: int, progres
     for j in range(len(sets)):
         sl = slice(j * len(drawn), (j + 1) * len(drawn))
         fallen = metrics["time_fallen"][sl]
-        valid = fallen >= 0.0
+        # a body that caught itself needed no rise: not one of the rise's trials
+        valid = (fallen >= 0.0) & ~((metrics["time_caught"][sl] >= 0.0) & (metrics["time_stood"][sl] < 0.0))
         rested = metrics["time_rested"][sl]
         stood = metrics["time_stood"][sl]
         t_from = np.where(rested >= 0.0, rested, fallen)

@@ -30,6 +30,9 @@ QD_COUNT = wp.constant(6 + len(DOF_NAMES))
 
 CONTACT_HEIGHT = wp.constant(0.025)
 """A foot corner closer than this to the ground [m] counts as touching it."""
+ROCK_HEIGHT = wp.constant(0.06)
+"""A sole corner lower than this [m] still bounds the stance for fall detection: a standing foot that rocks onto
+its heel lifts its toes ~3 cm, and its contact hull collapsing to the heel line is no fall."""
 
 mat82 = wp.types.matrix(shape=(12, 2), dtype=wp.float32)
 """Up to 12 ground contact points (8 sole corners, 2 palms) of one character, in the ground plane."""
@@ -43,8 +46,9 @@ def foot_corners(
     half: wp.vec3,
     pts: mat82,
     count: int,
+    height: float,
 ):
-    """Appends the sole corners of a foot box that touch the ground to ``pts``; returns the new count."""
+    """Appends the sole corners of a foot box lower than ``height`` [m] to ``pts``; returns the new count."""
     X = body_q[body]
     for i in range(4):
         sx = 1.0
@@ -55,7 +59,7 @@ def foot_corners(
             sy = -1.0
         local = offset + wp.vec3(sx * half[0], sy * half[1], -half[2])
         p = wp.transform_point(X, local)
-        if p[2] < CONTACT_HEIGHT:
+        if p[2] < height:
             pts[count, 0] = p[0]
             pts[count, 1] = p[1]
             count += 1

@@ -7,11 +7,13 @@ import warp as wp
 from .common import (
     BODY_COUNT,
     CHEST,
+    CONTACT_HEIGHT,
     FOOT_L,
     FOOT_R,
     FOREARM_L,
     FOREARM_R,
     PELVIS,
+    ROCK_HEIGHT,
     foot_corners,
     hand_tip,
     hull_distance,
@@ -62,14 +64,19 @@ def measure_character(
     up = wp.quat_rotate(chest_q, wp.vec3(0.0, 0.0, 1.0))
     m.tilt = wp.acos(wp.clamp(up[2], -1.0, 1.0))
 
+    off_l = mdl.body_shape_offset[c, FOOT_L]
+    off_r = mdl.body_shape_offset[c, FOOT_R]
+    half_l = mdl.body_half_extent[c, FOOT_L]
+    half_r = mdl.body_half_extent[c, FOOT_R]
+    stance = mat82()
+    n_stance = int(0)
+    stance, n_stance = foot_corners(body_q, base + FOOT_L, off_l, half_l, stance, n_stance, ROCK_HEIGHT)
+    stance, n_stance = foot_corners(body_q, base + FOOT_R, off_r, half_r, stance, n_stance, ROCK_HEIGHT)
+    m.stance_support = hull_distance(stance, n_stance, m.com[0], m.com[1])
     pts = mat82()
     count = int(0)
-    pts, count = foot_corners(
-        body_q, base + FOOT_L, mdl.body_shape_offset[c, FOOT_L], mdl.body_half_extent[c, FOOT_L], pts, count
-    )
-    pts, count = foot_corners(
-        body_q, base + FOOT_R, mdl.body_shape_offset[c, FOOT_R], mdl.body_half_extent[c, FOOT_R], pts, count
-    )
+    pts, count = foot_corners(body_q, base + FOOT_L, off_l, half_l, pts, count, CONTACT_HEIGHT)
+    pts, count = foot_corners(body_q, base + FOOT_R, off_r, half_r, pts, count, CONTACT_HEIGHT)
     m.support = hull_distance(pts, count, m.com[0], m.com[1])
     m.foot_points = count
 

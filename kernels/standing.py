@@ -58,10 +58,10 @@ def standing_step(
         mem.stood_timer[c] = mem.stood_timer[c] + cfg.dt
     else:
         mem.stood_timer[c] = 0.0
-    if (
-        mem.stood_timer[c] >= STOOD_HOLD
-        and metrics_in[c, Metric.TIME_STOOD] < 0.0
-        and metrics_in[c, Metric.TIME_FALLEN] >= 0.0
-    ):
-        metrics_out[c, Metric.TIME_STOOD] = t - STOOD_HOLD
+    if mem.stood_timer[c] >= STOOD_HOLD and metrics_in[c, Metric.TIME_FALLEN] >= 0.0:
+        # a rise stood it up (phase 2 handed over), or it caught itself: two outcomes, counted apart
+        if mem.risen[c] == 1 and metrics_in[c, Metric.TIME_STOOD] < 0.0:
+            metrics_out[c, Metric.TIME_STOOD] = t - STOOD_HOLD
+        elif mem.risen[c] == 0 and metrics_in[c, Metric.TIME_CAUGHT] < 0.0 and metrics_in[c, Metric.TIME_STOOD] < 0.0:
+            metrics_out[c, Metric.TIME_CAUGHT] = t - STOOD_HOLD
     return desired

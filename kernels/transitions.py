@@ -120,7 +120,8 @@ def generic_transitions(
         metrics_out[c, Metric.TIME_QUARANTINED] = t
     elif on_feet(phase) == 1:
         # a hop (no sole corner on the ground) is not a fall; a tilt or the CoM past the feet is
-        if m.tilt > cfg.fall_tilt or (m.foot_points > 0 and m.support > cfg.fall_com_margin):
+        # (the CoM is judged against the stance: sole corners up to ROCK_HEIGHT, so a heel rock-back is no fall)
+        if m.tilt > cfg.fall_tilt or (m.foot_points > 0 and m.stance_support > cfg.fall_com_margin):
             new_phase = RisePhase.FALLING
             if metrics_in[c, Metric.TIME_FALLEN] < 0.0:
                 metrics_out[c, Metric.TIME_FALLEN] = t

@@ -113,6 +113,8 @@ class Measurement:
     """Chest tilt from vertical [rad]."""
     support: float
     """Signed distance of the CoM outside the feet's support polygon [m] (negative inside)."""
+    stance_support: float
+    """... of the polygon of the sole corners lower than ROCK_HEIGHT [m] (the stance a rocking foot keeps)."""
     support_all: float
     """... of the polygon of the feet and the palms on the ground [m]."""
     foot_points: int

@@ -29,6 +29,7 @@ from crowdrise.rise_params import RISE_PARAMETERS, RiseParam
 
 GOLDEN = Path(__file__).parent / "data" / "golden_short.json"
 P = {spec.name: spec.default for spec in RISE_PARAMETERS}
+"""The table's defaults: the one-phase tests build their characters with rise_params="untuned"."""
 DOF = {name: i for i, name in enumerate(cr.DOF_NAMES)}
 
 
@@ -110,7 +111,7 @@ def test_builder_takes_rise_parameters_per_character():
 
 # ------------------------------------------------------------------------------------------ one phase alone
 def _lying(kind: str, n: int = 1):
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), rise=True)
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), rise=True, rise_params="untuned")
     for k in range(n):
         builder.add_character(position=(3.0 * k, 0.0), drop_height=0.05, lying=kind, seed=3 + k)
     model = builder.finalize(device="cpu")
@@ -215,7 +216,7 @@ def _tuck_kernel(mdl: CharacterModel, tk: wp.array[float], out: wp.array2d[float
 def test_tuck_legs_go_from_kneeling_through_knee_up_to_foot_down():
     """The tuck's leg schedule alone: kneeling at the start, the right leg first; both feet down (tuck_down_*)
     once the step clock has run the two swings; the left leg's foot-down progress is what starts phase 2."""
-    builder = cr.CrowdBuilder(rise=True)
+    builder = cr.CrowdBuilder(rise=True, rise_params="untuned")
     builder.add_character()
     model = builder.finalize(device="cpu")
     t_down = P["tuck_t0"] + P["tuck_gap"] + 2.0 * P["tuck_swing"]
@@ -292,7 +293,7 @@ def _lift_height_kernel(
 def test_lift_rises_only_with_the_com_over_the_feet():
     """Phase 2's height servo alone: the pelvis goal rises at lift_rate x speed while the CoM is inside the feet
     and near the soles' centre; with the CoM outside the feet, or far ahead of the soles, it holds."""
-    builder = cr.CrowdBuilder(rise=True)
+    builder = cr.CrowdBuilder(rise=True, rise_params="untuned")
     builder.add_character()
     model = builder.finalize(device="cpu")
     state = model.state()
@@ -341,8 +342,9 @@ def test_characters_with_different_parameter_rows_in_one_launch_behave_as_each_a
 
 # ------------------------------------------------------------------------------------------ golden trajectory
 def golden_short_digests() -> list[str]:
-    """Digest every 20th frame of a 3 s, 4-character rise (prone, supine, side, crouched) and of its phases."""
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=4, rise=True)
+    """Digest every 20th frame of a 3 s, 4-character rise (prone, supine, side, crouched) and of its phases, with
+    the table's defaults (the controller's arithmetic, not the shipped tuning)."""
+    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=4, rise=True, rise_params="untuned")
     for k, kind in enumerate(("prone", "supine", "side")):
         builder.add_character(position=(3.0 * k, 0.0), heading=0.4 * k, drop_height=0.05, lying=kind, seed=30 + k)
     crouch = {"hip_flex_l": 1.9, "hip_flex_r": 1.9, "knee_l": 1.6, "knee_r": 1.6, "ankle_flex_l": 0.43}
