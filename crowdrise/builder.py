@@ -104,7 +104,6 @@ class CrowdBuilder:
         if rise_params is None or isinstance(rise_params, str):
             rise_params = load_rise_params(rise_params)
         self.rise_params = _rise_params(rise_params)
-        # The rise controller is experimental (see README): off unless asked for.
         self.rise = bool(rise)
         if com_mapping not in ("hip_midpoint", "whole_body"):
             raise ValueError(f"com_mapping = {com_mapping!r}; allowed: 'hip_midpoint', 'whole_body'")

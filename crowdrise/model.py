@@ -136,8 +136,7 @@ class CrowdModel:
         self.initial_phase: np.ndarray | None = None
         """Phase each character starts in (STANDING, or FALLING for dropped characters), shape (character_count,)."""
         self.rise_enabled = False
-        """Whether resting characters start the rise controller (experimental: it does not yet get
-        characters up reliably, so scenes leave it off)."""
+        """Whether resting characters start the rise controller (on by default)."""
         self.rise_params: wp.array2d[float] | None = None
         """Per-character rise parameters, columns :class:`~crowdrise.RiseParam` (:data:`~crowdrise.RISE_PARAMETERS`:
         units and ranges there), shape (character_count, RISE_PARAMETER_COUNT)."""
