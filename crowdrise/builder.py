@@ -16,7 +16,7 @@ from .character import ContactMaterial, add_character_articulation
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import DOF_NAMES, LIMB_LENGTH_NAMES, Morphology, character_layout
 from .model import CrowdModel, EventKind, RisePhase
-from .rise_params import RiseParams, RiseParamSet, load_rise_params
+from .rise_params import RISE_PARAMETERS, RiseParams, RiseParamSet, load_rise_params
 
 __all__ = ["CharacterSpec", "CrowdBuilder", "Event"]
 
@@ -114,11 +114,20 @@ class CrowdBuilder:
         self.events: list[Event] = []
         self.rng = np.random.default_rng(seed)
 
-    def _rise_row(self, spec: CharacterSpec) -> np.ndarray:
-        params = spec.rise_params if spec.rise_params is not None else self.rise_params
-        if isinstance(params, RiseParamSet):
-            params = params.for_morphology(spec.morphology)
-        return params.row()
+    def _rise_rows(self) -> np.ndarray:
+        """Every character's rise parameter row: its own parameters, or the builder's (per body if a set)."""
+        rows = np.empty((len(self.characters), len(RISE_PARAMETERS)), dtype=np.float32)
+        shared = [i for i, s in enumerate(self.characters) if s.rise_params is None]
+        base = self.rise_params
+        if isinstance(base, RiseParamSet):
+            rows[shared] = base.rows([self.characters[i].morphology for i in shared])
+        else:
+            rows[shared] = base.row()
+        for i, spec in enumerate(self.characters):
+            p = spec.rise_params
+            if p is not None:
+                rows[i] = p.rows([spec.morphology])[0] if isinstance(p, RiseParamSet) else p.row()
+        return rows
 
     @property
     def character_count(self) -> int:
@@ -335,7 +344,7 @@ class CrowdBuilder:
         model.character_style_phase = arr(
             [np.random.default_rng([s.seed, 7]).uniform(0.0, 2.0 * math.pi) for s in self.characters]
         )
-        model.rise_params = arr(np.stack([self._rise_row(s) for s in self.characters]))
+        model.rise_params = arr(self._rise_rows())
         model.style = arr([(s.style or self.style).values() for s in self.characters])
         model.rise_enabled = self.rise
         model.com_mapping = 1 if self.com_mapping == "whole_body" else 0

@@ -51,10 +51,14 @@ METRIC_NAMES = (
     "limit_violation_time",
     "time_quarantined",
     "time_caught",
+    "peak_total_torque_ratio",
 )
 """Columns of :attr:`CrowdState.metrics`. Times are simulation times [s] (-1 = not yet). ``time_stood`` is the
 start of the first 2 s stood-up hold after a fall that a rise ended (phase 2 handed over to standing);
-``time_caught`` the same hold for a body that got back on its feet without a rise (it caught itself)."""
+``time_caught`` the same hold for a body that got back on its feet without a rise (it caught itself).
+``peak_torque_ratio`` is the active (spring + feed-forward) torque over the limit, clamped to 1;
+``peak_total_torque_ratio`` adds the joint damping (integrated implicitly by the solver, estimated from the
+velocity at the start of each step, not clamped)."""
 
 
 class CrowdModel:

@@ -405,6 +405,21 @@ class RiseParamSet:
             values[name] = min(max(v, spec.lo), spec.hi)
         return RiseParams(values)
 
+    def rows(self, morphologies) -> np.ndarray:
+        """The parameter rows of many bodies at once (``for_morphology`` per body, vectorised), float32, shape
+        (len(morphologies), RISE_PARAMETER_COUNT)."""
+        base = np.array([self.base[spec.name] for spec in RISE_PARAMETERS], dtype=np.float64)
+        rows = np.tile(base, (len(morphologies), 1))
+        if self.slopes and len(morphologies):
+            feats = [morphology_features(m) for m in morphologies]
+            x = {f: np.array([d[f] for d in feats]) for f in FEATURE_NAMES}
+            for name, terms in self.slopes.items():
+                spec = _SPECS[name]
+                k = RiseParam[name.upper()]
+                v = rows[:, k] + sum(slope * x[f] for f, slope in terms.items())
+                rows[:, k] = np.clip(v, spec.lo, spec.hi)
+        return rows.astype(np.float32)
+
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> RiseParamSet:
         """Reads a parameter file: ``[rise_params]`` (name = value), optional ``[slopes.<name>]`` (feature =

@@ -112,7 +112,7 @@ def _update_characters(
         if m.support_all <= 0.0:
             metrics_out[c, Metric.BALANCED_TIME] = metrics_out[c, Metric.BALANCED_TIME] + dt
     support_slip(c, mdl, mem, m, body_q_in, new_phase, rising, metrics_out)
-    peak, violated = apply_pd(
+    peak, peak_total, violated = apply_pd(
         c,
         mdl,
         desired,
@@ -127,6 +127,8 @@ def _update_characters(
     )
     if new_phase != RisePhase.QUARANTINED:
         metrics_out[c, Metric.PEAK_TORQUE_RATIO] = wp.max(metrics_out[c, Metric.PEAK_TORQUE_RATIO], peak)
+        total = wp.max(metrics_out[c, Metric.PEAK_TOTAL_TORQUE_RATIO], peak_total)
+        metrics_out[c, Metric.PEAK_TOTAL_TORQUE_RATIO] = total
         metrics_out[c, Metric.LIMIT_VIOLATION_TIME] = metrics_out[c, Metric.LIMIT_VIOLATION_TIME] + violated * dt
 
 

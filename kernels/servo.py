@@ -57,10 +57,12 @@ def apply_pd(
 ):
     """Applies the saturated PD spring torques of character ``c``.
 
-    Returns the peak active torque ratio |τ_spring| / τ_max (the passive damping is not muscle effort) and
-    1 if any joint is past its limit by more than LIMIT_SLACK.
+    Returns the peak active torque ratio |τ_spring| / τ_max, the peak total ratio |τ_spring − kd θ'| / τ_max (the
+    damping part at the start of the step: the solver integrates it implicitly, so this is an estimate; it is not
+    clamped) and 1 if any joint is past its limit by more than LIMIT_SLACK.
     """
     peak = float(0.0)
+    peak_total = float(0.0)
     violated = float(0.0)
     for k in range(DOF_COUNT):
         qi = c * COORD_COUNT + 7 + k
@@ -76,6 +78,8 @@ def apply_pd(
         spring = wp.clamp(feedforward[k] + tone * mdl.dof_kp[c, k] * joint_error(d, theta, lo, hi), -limit, limit)
         joint_f[vi] = spring
         dof_target[c, k] = d
-        dof_torque[c, k] = spring - mdl.dof_kd[c, k] * joint_qd[vi]
+        total = spring - mdl.dof_kd[c, k] * joint_qd[vi]
+        dof_torque[c, k] = total
         peak = wp.max(peak, wp.abs(spring) / wp.max(limit, 1.0e-6))
-    return peak, violated
+        peak_total = wp.max(peak_total, wp.abs(total) / wp.max(limit, 1.0e-6))
+    return peak, peak_total, violated

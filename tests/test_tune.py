@@ -94,3 +94,20 @@ def test_the_tuned_defaults_load_by_default_and_the_untuned_stay_selectable():
 def test_cli_tune_rejects_unknown_parameters(capsys):
     assert main(["tune", "--out", "x.toml", "--params", "nope", "--device", "cpu"]) == 2
     assert "unknown rise parameter 'nope'" in capsys.readouterr().err
+
+
+def test_a_sets_rows_for_many_bodies_match_its_per_body_parameters():
+    """``RiseParamSet.rows`` (what the builder uses) is ``for_morphology`` per body, to the bit."""
+    import numpy as np
+
+    s = load_rise_params()
+    rng = np.random.default_rng(1)
+    bodies = [
+        cr.Morphology(
+            height=rng.uniform(1.4, 2.1), girth_scale=rng.uniform(0.85, 1.25), arm_scale=rng.uniform(0.95, 1.05)
+        )
+        for _ in range(50)
+    ]
+    rows = s.rows(bodies)
+    for body, row in zip(bodies, rows, strict=True):
+        np.testing.assert_array_equal(row, s.for_morphology(body).row())
