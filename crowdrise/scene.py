@@ -83,6 +83,9 @@ class CharactersConfig:
     crouched_fraction: float = 0.0
     """Share of the characters spawned crouched or folded forward with their hands reaching to the ground, in
     the rise's phase 1 (needs ``rise = true``). 0–1; with ``fallen_fraction`` at most 1 in total."""
+    rise_params: str = "tuned"
+    """The rise controller's parameters: ``"tuned"`` (the set the package ships), ``"untuned"`` (the parameter
+    table's defaults) or a parameter file written by ``crowdrise tune`` (a path relative to the scene file)."""
 
 
 @dataclass(frozen=True)
@@ -403,6 +406,23 @@ def _config(t: _Table, cls, ranges: dict, choices: dict | None = None, even: tup
     return cls(**values)
 
 
+def _rise_params_key(t: _Table, default: str) -> str:
+    """``characters.rise_params``: a name, or a parameter file (resolved next to the scene file and loaded here,
+    so a bad file fails before any simulation)."""
+    from .rise_params import load_rise_params
+
+    value = t.string("rise_params", default)
+    if value in ("tuned", "untuned"):
+        return value
+    base = os.path.dirname(os.path.abspath(t.file)) if t.file and not t.file.startswith("<") else os.getcwd()
+    path = value if os.path.isabs(value) else os.path.join(base, value)
+    try:
+        load_rise_params(path)
+    except ValueError as e:
+        t.fail("rise_params", value, f'"tuned", "untuned" or a readable parameter file ({e})')
+    return path
+
+
 def _characters(t: _Table) -> CharactersConfig:
     d = CharactersConfig()
     keys = [f.name for f in dataclasses.fields(CharactersConfig)]
@@ -421,6 +441,7 @@ def _characters(t: _Table) -> CharactersConfig:
         drop_height=t.number("drop_height", d.drop_height, 0.02, 10.0),
         rise=t.boolean("rise", d.rise),
         crouched_fraction=t.number("crouched_fraction", d.crouched_fraction, 0.0, 1.0),
+        rise_params=_rise_params_key(t, d.rise_params),
         **morph,
     )
     if cfg.crouched_fraction > 0.0 and not cfg.rise:
@@ -624,7 +645,13 @@ def build_scene(
         physics = dataclasses.replace(physics, solver=solver)
     rng = np.random.default_rng(seed)
     builder = CrowdBuilder(
-        physics, scene.drive, scene.detection, scene.style, seed=int(rng.integers(2**31)), rise=ch.rise
+        physics,
+        scene.drive,
+        scene.detection,
+        scene.style,
+        seed=int(rng.integers(2**31)),
+        rise=ch.rise,
+        rise_params=ch.rise_params,
     )
 
     draws = {k: rng.uniform(*getattr(ch, k), size=count) for k in _MORPH_KEYS}

@@ -189,3 +189,24 @@ def test_rise_scene_spawns_crouched_characters_in_phase_1():
     model = build_scene(scene, device="cpu", characters=4)
     assert model.rise_enabled
     assert (model.state().phase.numpy() == cr.RisePhase.CRAWLING).all()
+
+
+def test_a_scene_names_its_rise_parameters(tmp_path):
+    """``characters.rise_params``: the shipped tuned set by default, the table's defaults with "untuned", or a
+    parameter file next to the scene; a bad file fails at load, naming the scene file and the key."""
+    import numpy as np
+
+    import crowdrise as cr
+
+    base = '[characters]\ncount = 2\nrise_params = {}\n'
+    (tmp_path / "p.toml").write_text("[rise_params]\nlift_rate = 1.0\n")
+    for value, lift in (('"untuned"', 0.8), ('"p.toml"', 1.0)):
+        f = tmp_path / "s.toml"
+        f.write_text(base.format(value))
+        model = build_scene(load_scene(f), device="cpu")
+        assert np.allclose(model.rise_params.numpy()[:, cr.RiseParam.LIFT_RATE], lift)
+    assert load_scene(tmp_path / "s.toml").characters.rise_params == str(tmp_path / "p.toml")
+    (tmp_path / "bad.toml").write_text("[rise_params]\nlift_rate = 9.0\n")
+    (tmp_path / "s.toml").write_text(base.format('"bad.toml"'))
+    with pytest.raises(SceneError, match=r"s.toml: characters.rise_params = .*lift_rate = 9.0"):
+        load_scene(tmp_path / "s.toml")
