@@ -33,7 +33,7 @@ from crowdrise.humanoid import BODY_NAMES, DOF_NAMES
 from crowdrise.kernels.phases import in_rise, on_feet
 from crowdrise.model import RisePhase
 from crowdrise.phases import RISE_PHASES, STANDING_PHASES
-from crowdrise.scene import crouch_pose
+from crowdrise.trials import crouch_pose
 
 FALLING = wp.constant(int(RisePhase.FALLING))
 QUARANTINED = wp.constant(int(RisePhase.QUARANTINED))

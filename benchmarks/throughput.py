@@ -48,7 +48,7 @@ import warp as wp
 
 import crowdrise as cr
 from crowdrise.kernels.phases import in_rise, on_feet
-from crowdrise.scene import crouch_pose
+from crowdrise.trials import crouch_pose
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DEFAULT_COUNTS = {"cpu": "1,16,64", "cuda": "1,16,64,256,1024,4096,8192"}

@@ -20,6 +20,7 @@ import numpy as np
 
 from .config import SOLVERS, DetectionConfig, DriveConfig, PhysicsConfig, RiseStyle
 from .humanoid import BODY_NAMES, Morphology
+from .trials import crouch_pose
 
 __all__ = [
     "CharactersConfig",
@@ -681,18 +682,6 @@ def build_scene(
         else:  # push, and trip = a short strong horizontal push on a shin / foot
             builder.add_push(time=ev.time, force=ev.force, duration=ev.duration, character=ev.character, body=ev.body)
     return builder.finalize(device)
-
-
-def crouch_pose(rng: np.random.Generator) -> dict[str, float]:
-    """A random crouch or forward fold with the hands reaching to the ground [rad] (the rise's phase 1 start
-    that ``benchmarks/rise_success.py --start phase1`` measures)."""
-    hip = float(rng.uniform(1.6, 2.05))
-    knee = hip - float(rng.uniform(0.2, 0.6))
-    shoulder = float(rng.uniform(1.2, 1.6))
-    pose = {"ankle_flex_l": 0.43, "ankle_flex_r": 0.43, "lumbar_flex": 0.35, "thorax_flex": 0.3}
-    pose.update(hip_flex_l=hip, hip_flex_r=hip, knee_l=knee, knee_r=knee)
-    pose.update(shoulder_flex_l=shoulder, shoulder_flex_r=shoulder)
-    return pose
 
 
 def events_for(scene: Scene, count: int) -> list[EventConfig]:
