@@ -9,7 +9,6 @@ from dataclasses import dataclass
 import newton
 import numpy as np
 import warp as wp
-from newton._src.geometry.utils import compute_shape_radius
 from newton.geometry import compute_inertia_shape
 
 from .character import ContactMaterial, add_character_articulation
@@ -457,6 +456,25 @@ def _mass_properties(layout) -> list[tuple[float, tuple, np.ndarray]]:
     return out
 
 
+def shape_bounding_radius(kind: int, size) -> float:
+    """Radius of the sphere about a shape's origin that encloses it [m]: what newton's broad phase reads from
+    ``shape_collision_radius``. newton computes it in ``add_shape_*`` with a private helper (no public equivalent
+    in newton 1.8 or 1.9); this is the same formula for the three primitives crowdrise uses, so a shape rescaled
+    after replication gets the radius newton would have given it (tests/test_model.py checks the two agree).
+
+    Args:
+        kind: ``newton.GeoType.BOX``, ``CAPSULE`` or ``SPHERE``.
+        size: Box half extents, capsule (radius, half height), or sphere (radius,) [m].
+    """
+    if kind == newton.GeoType.SPHERE:
+        return abs(float(size[0]))
+    if kind == newton.GeoType.BOX:
+        return float(np.linalg.norm(np.abs(np.asarray(size, dtype=np.float64))))
+    if kind == newton.GeoType.CAPSULE:
+        return abs(float(size[0])) + abs(float(size[1]))
+    raise ValueError(f"shape kind {kind!r}: expected a box, capsule or sphere")
+
+
 def _patch_characters(scene: newton.ModelBuilder, per_character: list[tuple]):
     """Rewrites replicated nominal characters to their own morphologies (builder lists, before finalize)."""
     from .humanoid import body_parent_index
@@ -472,7 +490,7 @@ def _patch_characters(scene: newton.ModelBuilder, per_character: list[tuple]):
             m, com, inertia, kind = mass_props[b]
             scene.shape_scale[i] = wp.vec3(*shape.size)
             scene.shape_transform[i] = wp.transform(wp.vec3(*shape.center), identity)
-            scene.shape_collision_radius[i] = compute_shape_radius(kind, shape.size, None)
+            scene.shape_collision_radius[i] = shape_bounding_radius(kind, shape.size)
             scene.body_mass[i] = m
             scene.body_inv_mass[i] = 1.0 / m
             scene.body_com[i] = wp.vec3(*com)

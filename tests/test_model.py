@@ -175,3 +175,22 @@ def test_posed_spawn_rests_flat_on_the_ground():
     assert sim.state.support_distance.numpy()[0] < 0.0
     with pytest.raises(ValueError, match="unknown DoF"):
         builder.add_character(pose={"tail": 1.0})
+
+
+def test_shape_bounding_radius_matches_newton():
+    """builder.shape_bounding_radius (used for shapes rescaled after replication) gives the radius newton's own
+    add_shape_* stores for the same primitive."""
+    from crowdrise.builder import shape_bounding_radius
+
+    b = newton.ModelBuilder(up_axis=newton.Axis.Z)
+    body = b.add_link()
+    cases = [
+        (newton.GeoType.BOX, (0.11, 0.07, 0.23), lambda: b.add_shape_box(body, hx=0.11, hy=0.07, hz=0.23)),
+        (newton.GeoType.CAPSULE, (0.05, 0.19), lambda: b.add_shape_capsule(body, radius=0.05, half_height=0.19)),
+        (newton.GeoType.SPHERE, (0.09,), lambda: b.add_shape_sphere(body, radius=0.09)),
+    ]
+    for kind, size, add in cases:
+        s = add()
+        assert shape_bounding_radius(kind, size) == pytest.approx(b.shape_collision_radius[s], rel=1e-6)
+    with pytest.raises(ValueError):
+        shape_bounding_radius(newton.GeoType.MESH, (1.0, 1.0, 1.0))
