@@ -145,7 +145,7 @@ class CrowdBuilder:
         lying: str | None = None,
         pose: dict[str, float] | None = None,
         start_phase: str | None = None,
-        rise_params: RiseParamSet | RiseParams | Mapping[str, float] | np.ndarray | None = None,
+        rise_params: RiseParamSet | RiseParams | Mapping[str, float] | np.ndarray | str | None = None,
     ) -> int:
         """Adds one character and returns its index.
 
@@ -163,8 +163,9 @@ class CrowdBuilder:
             start_phase: ``"lifting"`` starts the character in the rise's phase 2, ``"crawling"`` in phase 1 with its
                 hands and feet planted where they are (needs ``rise=True``; for testing one phase in isolation).
             rise_params: This character's rise controller parameters: a :class:`~crowdrise.RiseParams`, a mapping
-                of parameter name to value (the others keep their defaults), or a full row in column order
-                (default: the builder's).
+                of parameter name to value (the others keep their defaults), a full row in column order, a
+                :class:`~crowdrise.RiseParamSet`, or ``"tuned"`` / ``"untuned"`` / a parameter file (default: the
+                builder's).
         """
         if drop_height is not None and not (0.02 <= drop_height <= 10.0):
             raise ValueError(f"drop_height = {drop_height} m is outside [0.02, 10]")
@@ -185,7 +186,9 @@ class CrowdBuilder:
             lying,
             tuple(sorted((pose or {}).items())),
             start_phase,
-            None if rise_params is None else _rise_params(rise_params),
+            None if rise_params is None else _rise_params(
+                load_rise_params(rise_params) if isinstance(rise_params, str) else rise_params
+            ),
         )
         self.characters.append(spec)
         return len(self.characters) - 1

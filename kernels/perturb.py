@@ -7,6 +7,8 @@ import warp as wp
 from ..model import EventKind, RisePhase
 from .common import BODY_COUNT
 
+wp.set_module_options({"enable_backward": False})
+
 PUSH = wp.constant(int(EventKind.PUSH))
 BLAST = wp.constant(int(EventKind.BLAST))
 
