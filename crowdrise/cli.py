@@ -24,11 +24,16 @@ examples:
   crowdrise run stadium --device cuda        a packaged scene on the GPU
   crowdrise run my_scene.toml --out out/     a scene file of your own
   crowdrise run plaza --characters 8 --seconds 2 --no-preview
+  crowdrise run --resume runs/plaza          continue a run that was stopped or killed, from its last checkpoint
   crowdrise scenes                           list the packaged scenes
   crowdrise validate my_scene.toml           check a scene file without running it
 
 Copy a packaged scene (crowdrise/scenes/*.toml, every key commented) to start your own.
 """
+
+
+DEFAULT_CHECKPOINT_EVERY = 5.0
+"""Simulated seconds between two checkpoints of ``crowdrise run`` (``--checkpoint-every``)."""
 
 
 class CliError(Exception):
@@ -37,7 +42,8 @@ class CliError(Exception):
 
 class _StopRequest:
     """SIGINT / SIGTERM during a run: the first signal asks the frame loop to stop and write what it has (a valid
-    USD of the frames so far, metrics, preview); a second one interrupts at once (outputs in progress discarded)."""
+    USD of the frames so far, metrics, preview, and a checkpoint to resume from); a second one interrupts at once
+    (outputs in progress discarded; the last periodic checkpoint stays)."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -85,9 +91,9 @@ def _parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    run.add_argument("scene", nargs="?", default="plaza", help="packaged scene name or .toml file (default: plaza)")
+    run.add_argument("scene", nargs="?", help="packaged scene name or .toml file (default: plaza)")
     run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scene>)")
-    run.add_argument("--device", default="cpu", help="Warp device: cpu, cuda, cuda:N (default: cpu)")
+    run.add_argument("--device", help="Warp device: cpu, cuda, cuda:N (default: cpu)")
     run.add_argument("--characters", type=int, metavar="N", help="override the scene's character count")
     run.add_argument("--seconds", type=float, metavar="T", help="override the simulated duration [s]")
     run.add_argument("--seed", type=int, metavar="S", help="override the scene's seed")
@@ -95,6 +101,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--usd-layout", choices=("skel", "rigid"), help="USD layout (default: the scene's)")
     run.add_argument("--no-preview", action="store_true", help="skip the preview rendering")
     run.add_argument("--no-usd", action="store_true", help="skip the USD export")
+    run.add_argument(
+        "--checkpoint-every",
+        type=float,
+        metavar="SECONDS",
+        help=f"checkpoint the run every SECONDS of simulated time into DIR/checkpoint/ (default: "
+        f"{DEFAULT_CHECKPOINT_EVERY:g}; 0: never); removed when the run completes",
+    )
+    run.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="continue the run in output directory DIR from its last checkpoint, with the settings it started with "
+        "(only --device and --checkpoint-every may be given); on the CPU the outputs are bit-identical to an "
+        "uninterrupted run's",
+    )
     sub.add_parser("scenes", help="list the packaged scenes", description="List the packaged scenes.")
     val = sub.add_parser(
         "validate",
@@ -245,17 +265,25 @@ def _on_feet_lut() -> np.ndarray:
     return lut
 
 
-def _progress(sim, frames_done: int, frames: int, t0: float, total_s: float, on_feet: np.ndarray):
+def _eta(seconds: float) -> str:
+    s = max(0, round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def _progress(sim, stepped: int, frames_done: int, frames: int, t0: float, total_s: float, on_feet: np.ndarray):
+    """One progress line: simulated time, share done, speed (``stepped`` frames by this process), time left."""
     from .model import RisePhase
 
     ph = np.clip(sim.phases().astype(np.int64), 0, len(on_feet) - 1)
     wall = time.perf_counter() - t0
-    fps = frames_done / wall if wall > 0 else 0.0
+    fps = stepped / wall if wall > 0 else 0.0
     standing = int(on_feet[ph].sum())
     quarantined = int((ph == int(RisePhase.QUARANTINED)).sum())
     down = len(ph) - standing - quarantined - int((ph == int(RisePhase.NONE)).sum())
+    # the first frame loads the kernels: no estimate from it
+    left = f"  ETA {_eta((frames - frames_done) / fps)}" if stepped > 1 and frames_done < frames else ""
     msg = (
-        f"\r  t = {sim.time:6.2f} / {total_s:.2f} s  {100 * frames_done / frames:5.1f}%  {fps:6.1f} frames/s  "
+        f"\r  t = {sim.time:6.2f} / {total_s:.2f} s  {100 * frames_done / frames:5.1f}%  {fps:6.1f} frames/s{left}  "
         f"standing {standing:>5}  down {down:>5}"
     )
     if quarantined:
@@ -300,9 +328,79 @@ class _Stopwatch:
         return write
 
 
+def _resume_checkpoint(args):
+    """Opens the checkpoint of ``--resume DIR``, checks it against the code and fills ``args`` with the run's
+    settings."""
+    from .checkpoint import CheckpointError, RunCheckpoint
+
+    own = {
+        "SCENE": args.scene,
+        "--out": args.out,
+        "--characters": args.characters,
+        "--seconds": args.seconds,
+        "--seed": args.seed,
+        "--solver": args.solver,
+        "--usd-layout": args.usd_layout,
+        "--no-preview": args.no_preview or None,
+        "--no-usd": args.no_usd or None,
+    }
+    given = [k for k, v in own.items() if v is not None]
+    if given:
+        raise CliError(
+            f"--resume continues a run with the settings it started with; drop {', '.join(given)} (only --device "
+            "and --checkpoint-every may be given with --resume)"
+        )
+    try:
+        ckpt = RunCheckpoint.open(args.resume)
+        ckpt.check_code()
+    except CheckpointError as e:
+        raise CliError(str(e)) from None
+    st = ckpt.settings
+    for key in ("scene", "characters", "seconds", "seed", "solver", "usd_layout", "no_preview", "no_usd"):
+        setattr(args, key, st[key])
+    if args.device is not None and args.device != st["device"]:
+        print(
+            f"crowdrise: note: the run started on {st['device']}; continuing it on {args.device} gives results that "
+            f"differ from an uninterrupted run on {st['device']}",
+            file=sys.stderr,
+        )
+    args.device = args.device or st["device"]
+    if args.checkpoint_every is None:
+        args.checkpoint_every = st["checkpoint_every"]
+    return ckpt
+
+
+def _resume_scene(ckpt):
+    """The scene of the run being resumed: its file (a copy of the file as it was when the run started if the file
+    is gone), checked against the run's."""
+    from .checkpoint import CheckpointError
+
+    name = ckpt.settings["scene"]
+    text = ckpt.scene_text()
+    if text is not None and not os.path.isfile(name):
+        import tomllib
+
+        from .scene import parse_scene
+
+        file = ckpt.manifest["scene"]["file"]
+        print(f"crowdrise: note: {name} is gone; using the copy the checkpoint keeps", file=sys.stderr)
+        scene = parse_scene(tomllib.loads(text), file, Path(file).stem)
+    else:
+        scene = load_scene(name)
+    try:
+        ckpt.check_scene(scene)
+    except CheckpointError as e:
+        raise CliError(str(e)) from None
+    return scene
+
+
 def _cmd_run(args) -> int:
     # ---- every check before the long work
-    scene = load_scene(args.scene)
+    ckpt = _resume_checkpoint(args) if args.resume is not None else None
+    scene = _resume_scene(ckpt) if ckpt is not None else load_scene(args.scene or "plaza")
+    every = DEFAULT_CHECKPOINT_EVERY if args.checkpoint_every is None else args.checkpoint_every
+    if not (math.isfinite(every) and every >= 0):
+        raise CliError(f"--checkpoint-every {every:g}: expected a number of seconds >= 0 (0: no checkpoints)")
     if args.characters is not None and not 1 <= args.characters <= 100_000:
         raise CliError(f"--characters {args.characters}: expected 1–100000")
     seconds = scene.duration if args.seconds is None else args.seconds
@@ -314,15 +412,37 @@ def _cmd_run(args) -> int:
         raise CliError(f"--solver {args.solver!r}: allowed: {', '.join(SOLVERS)}")
     if args.seed is not None and not 0 <= args.seed < 2**63:
         raise CliError(f"--seed {args.seed}: expected an integer within 0–{2**63 - 1}")
-    device = _check_device(args.device)  # before creating the output directory: a bad device leaves nothing behind
-    out = Path(args.out) if args.out else Path("runs") / scene.name
+    device = _check_device(args.device or "cpu")  # before creating the output directory: a bad device leaves nothing
+    if ckpt is not None:
+        out = Path(args.resume)
+    else:
+        out = Path(args.out) if args.out else Path("runs") / scene.name
     _check_out_dir(out)
 
     with _StopRequest() as stop:
-        return _run(args, scene, seconds, out, device, stop)
+        return _run(args, scene, seconds, out, device, stop, every=every, resume=ckpt)
 
 
-def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
+def _run_settings(args, device, every: float) -> dict:
+    """What ``--resume`` needs to start the same run again: the scene (a file by absolute path) and the overrides."""
+    name = args.scene or "plaza"
+    return {
+        "scene": os.path.abspath(name) if os.path.isfile(name) else name,
+        "characters": args.characters,
+        "seconds": args.seconds,
+        "seed": args.seed,
+        "solver": args.solver,
+        "usd_layout": args.usd_layout,
+        "no_preview": bool(args.no_preview),
+        "no_usd": bool(args.no_usd),
+        "device": str(device),
+        "checkpoint_every": every,
+    }
+
+
+def _run(args, scene, seconds, out, device, stop: _StopRequest, *, every: float = 0.0, resume=None) -> int:
+    from .checkpoint import CheckpointError, RunCheckpoint, model_fingerprint, remove_stale_temp_files
+
     want_usd = scene.output.usd and not args.no_usd
     want_preview = scene.output.preview and not args.no_preview
     layout = args.usd_layout or scene.output.usd_layout
@@ -331,7 +451,8 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
     if startup is not None:
         watch.stages["startup"] = startup
     t_start = time.perf_counter()
-    print(f"crowdrise: {scene.name} on {device}, output in {out}/", file=sys.stderr)
+    note = f", a checkpoint every {every:g} s" if every > 0 else ""
+    print(f"crowdrise: {scene.name} on {device}, output in {out}/{note}", file=sys.stderr)
     with watch.stage("build"):
         try:
             model = build_scene(
@@ -339,6 +460,29 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
             )
         except ValueError as e:
             raise CliError(f"cannot build scene {scene.name}: {e}") from None
+        model_fp = model_fingerprint(model) if every > 0 or resume is not None else None
+        ckpt = resume
+        saved = None
+        try:
+            if resume is not None:
+                resume.check_model(model_fp)
+                saved = resume.load()
+                for d in (out, resume.directory, resume.directory / "frames"):  # the stopped run's writers left them
+                    if d.is_dir():
+                        remove_stale_temp_files(d)
+            elif every > 0:
+                if RunCheckpoint.discard(out):
+                    print(
+                        f"crowdrise: note: discarded the checkpoint of an unfinished earlier run in {out}/ (continue "
+                        "such a run with --resume DIR instead)",
+                        file=sys.stderr,
+                    )
+                settings = _run_settings(args, device, every)
+                ckpt = RunCheckpoint.start(out, settings, scene, model_fp, poses=want_usd or want_preview)
+            elif RunCheckpoint.discard(out):  # an earlier run's: it no longer matches the outputs written here
+                print(f"crowdrise: note: discarded the checkpoint of an earlier run in {out}/", file=sys.stderr)
+        except CheckpointError as e:
+            raise CliError(str(e)) from None
 
         from .recorder import FrameRecorder, PhaseHistory
         from .simulator import CrowdSimulator
@@ -346,13 +490,13 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
         sim = CrowdSimulator(model)
         fps = model.physics_config.fps
         frames = max(1, round(seconds * fps))
-        sinks = []
+        outputs = []  # (stage, sink) in the order the recorder hands them chunks
         usd = prev = None
         if want_usd:
             from .export_usd import UsdWriter
 
             usd = UsdWriter(out / "crowd.usd", model, layout=layout)
-            sinks.append(watch.timed_sink("usd chunks", usd))
+            outputs.append(("usd chunks", usd))
         if want_preview:
             from .preview import PreviewRenderer, PreviewWriter
 
@@ -375,39 +519,64 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
                 gif_scale=o.gif_scale,
                 png_times=[frames / fps],  # always a key frame of the final state
             )
-            sinks.append(watch.timed_sink("preview chunks", prev))
+            outputs.append(("preview chunks", prev))
         hist = PhaseHistory()
-        sinks.append(watch.timed_sink("history", hist))
-        rec = FrameRecorder(model, sim, chunk_frames=64, sinks=sinks)
+        outputs.append(("history", hist))
+        rec = FrameRecorder(model, sim, chunk_frames=64, sinks=[watch.timed_sink(n, s) for n, s in outputs])
+        journal = None
+        if ckpt is not None:
+            journal = ckpt.journal(saved)  # drops recorded chunks from past the checkpoint
+            if every > 0:
+                rec.add_sink(watch.timed_sink("checkpoint chunks", journal))
+        every_frames = max(1, round(every * fps)) if every > 0 else 0
     written: dict[str, Path] = {}
     on_feet = _on_feet_lut()
-    t_sim = time.perf_counter()
     try:
+        if saved is not None:
+            with watch.stage("resume"):
+                try:
+                    ckpt.replay(saved, journal, [s.write_chunk for _, s in outputs], model)
+                    sim.load_state(RunCheckpoint.sim_state(saved))
+                    rec.restore(RunCheckpoint.recorder_state(saved))
+                except (ValueError, CheckpointError) as e:
+                    raise CliError(f"cannot resume {out}: {e}") from None
+            print(f"crowdrise: resumed at t = {sim.time:.2f} s from {ckpt.directory}/", file=sys.stderr)
+        elif resume is not None:
+            print("crowdrise: the run stopped before its first checkpoint; starting it again", file=sys.stderr)
+        start = sim.frame
+        t_sim = time.perf_counter()
         last = 0.0
-        done = 0
-        with watch.stage("record"):
-            rec.record()  # frame 0: the initial state
-        for f in range(frames):
+        done = start
+        if start == 0:
+            with watch.stage("record"):
+                rec.record()  # frame 0: the initial state
+        for f in range(start, frames):
             if stop.signum is not None:
                 break
-            with watch.stage("first frame" if f == 0 else "simulate"):
+            with watch.stage("first frame" if f == start else "simulate"):
                 sim.step_frame()
             with watch.stage("record"):
                 rec.record()
             done = f + 1
+            if every_frames and done % every_frames == 0 and done < frames:
+                with watch.stage("checkpoint"):
+                    ckpt.save(sim, rec, journal)
             now = time.perf_counter()
             if now - last >= 0.5 or f == frames - 1:
                 last = now
-                _progress(sim, f + 1, frames, t_sim, frames / fps, on_feet)
+                _progress(sim, done - start, done, frames, t_sim, frames / fps, on_feet)
         sys.stderr.write("\n")
         sim_wall = time.perf_counter() - t_sim
         interrupted = stop.signum is not None and done < frames
-        if interrupted and done == 0:  # stopped before the first frame: nothing worth writing
+        if interrupted and done == start:  # stopped before the first frame: nothing worth writing
             for sink in (usd, prev):
                 if sink is not None:
                     sink.abort()
             print("crowdrise: interrupted before the first frame; wrote nothing", file=sys.stderr)
             return stop.exit_code
+        if interrupted and every_frames and ckpt.saved_frame != done:
+            with watch.stage("checkpoint"):  # before the flush below: the chunk is kept as it is
+                ckpt.save(sim, rec, journal)
         with watch.stage("record"):
             rec.flush()
         metrics = sim.metrics()
@@ -450,11 +619,18 @@ def _run(args, scene, seconds, out, device, stop: _StopRequest) -> int:
             prev.abort()
         raise
     if interrupted:
-        print(f"crowdrise: interrupted at t = {sim.time:.2f} s; wrote {done} frames", file=sys.stderr)
+        msg = f"crowdrise: interrupted at t = {sim.time:.2f} s; wrote {done} frames"
+        if every_frames:
+            msg += f"; continue the run with: crowdrise run --resume {out}"
+        print(msg, file=sys.stderr)
         return stop.exit_code
     profile = _profile(scene, model, device, done, watch, prev, time.perf_counter() - t_start)
+    if start:
+        profile["resumed_at_frame"] = start
     written["profile"] = _write_json(out / "profile.json", profile)
-    _print_summary(model, metrics, final_phase, profile, sim_wall, done, written)
+    if ckpt is not None:
+        ckpt.remove()  # the run is complete: its outputs replace the checkpoint
+    _print_summary(model, metrics, final_phase, profile, sim_wall, done - start, written)
     return 0
 
 
@@ -468,12 +644,29 @@ def _profile(scene, model, device, frames: int, watch: _Stopwatch, prev, wall: f
     """Wall time per stage of the run, for ``profile.json`` and the closing summary."""
     st = dict(watch.stages)
     # the recorder's stage includes the chunks its sinks handle: book those under each sink
-    for sink, stage in (("usd chunks", "usd"), ("preview chunks", "preview"), ("history", "record")):
+    sinks = (
+        ("usd chunks", "usd"),
+        ("preview chunks", "preview"),
+        ("history", "record"),
+        ("checkpoint chunks", "checkpoint"),
+    )
+    for sink, stage in sinks:
         t = st.pop(sink, 0.0)
         st["record"] = st.get("record", 0.0) - t
         st[stage] = st.get(stage, 0.0) + t
     total = wall + st.get("startup", 0.0)
-    order = ("startup", "build", "first frame", "simulate", "record", "usd", "preview", "metrics")
+    order = (
+        "startup",
+        "build",
+        "resume",
+        "first frame",
+        "simulate",
+        "record",
+        "checkpoint",
+        "usd",
+        "preview",
+        "metrics",
+    )
     stages = {k: round(st[k], 3) for k in order if k in st}
     stages["other"] = round(max(0.0, total - sum(stages.values())), 3)
     out = {
@@ -495,7 +688,10 @@ def _profile(scene, model, device, frames: int, watch: _Stopwatch, prev, wall: f
 
 def _write_json(path: Path, data: dict) -> Path:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(json.dumps(data, indent=1) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
 

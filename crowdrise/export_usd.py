@@ -469,6 +469,12 @@ class UsdWriter:
         self._closed = True
         self.stage = None
         self._layer = None
+        # on disk before the rename, so a crash right after it cannot leave an empty crowd.usd in place
+        fd = os.open(self._tmp_path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(self._tmp_path, self.path)
 
     def _write_metrics(self, metrics: dict):

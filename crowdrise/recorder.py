@@ -111,6 +111,40 @@ class FrameRecorder:
 
     close = flush
 
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The frames recorded since the last chunk went to the sinks, and the frame count (host copies).
+
+        A checkpoint keeps the partly filled chunk as it is instead of flushing it, so the sinks see the same
+        chunks, and write the same outputs, whether or not the run was checkpointed or resumed."""
+        k = self._fill
+        n = self.model.character_count
+        return {
+            "frames": self._frames[:k].copy(),
+            "body_q": np.array(self._q.numpy()[:k]).reshape(k, n, BODY_COUNT, 7),
+            "phase": np.array(self._phase.numpy()[:k]),
+            "frames_recorded": np.array(self.frames_recorded, dtype=np.int64),
+        }
+
+    def restore(self, snapshot: dict[str, np.ndarray]):
+        """Refills the chunk from :meth:`snapshot`; the sinks must already hold every chunk before it."""
+        frames = np.asarray(snapshot["frames"], dtype=np.int64)
+        k = len(frames)
+        n = self.model.character_count
+        body_q = np.asarray(snapshot["body_q"], dtype=np.float32)
+        phase = np.asarray(snapshot["phase"], dtype=np.int32)
+        if k >= self.chunk_frames or body_q.shape != (k, n, BODY_COUNT, 7) or phase.shape != (k, n):
+            raise ValueError(f"recorder snapshot of {k} frames does not fit chunks of {self.chunk_frames} × {n}")
+        q = np.zeros((self.chunk_frames, self._bodies, 7), dtype=np.float32)
+        q[:k] = body_q.reshape(k, self._bodies, 7)
+        ph = np.zeros((self.chunk_frames, n), dtype=np.int32)
+        ph[:k] = phase
+        self._q.assign(q)
+        self._phase.assign(ph)
+        self._frames[:] = 0
+        self._frames[:k] = frames
+        self._fill = k
+        self.frames_recorded = int(snapshot["frames_recorded"])
+
 
 class PhaseHistory:
     """Sink keeping the phase of every character at every recorded frame (int8, for plots and reports)."""

@@ -11,6 +11,30 @@ from .model import METRIC_NAMES, CrowdModel, CrowdState, RisePhase
 
 __all__ = ["CrowdSimulator"]
 
+_MODEL_WRITES = ("body_flags", "body_inv_mass", "body_inv_inertia")
+"""newton model arrays the simulation writes after finalize (quarantine, see
+:func:`~crowdrise.kernels.freeze_quarantined`): part of a checkpoint."""
+
+_MUJOCO_DATA = (
+    "time",
+    "qpos",
+    "qvel",
+    "act",
+    "qacc_warmstart",
+    "ctrl",
+    "qfrc_applied",
+    "xfrc_applied",
+    "mocap_pos",
+    "mocap_quat",
+    "eq_active",
+)
+"""MuJoCo Warp data that persists from one solver step into the next (warm start, applied inputs)."""
+
+
+def _device_arrays(prefix: str, obj) -> dict[str, wp.array]:
+    """The warp arrays held by ``obj``'s attributes, keyed ``prefix + attribute``."""
+    return {prefix + k: v for k, v in sorted(vars(obj).items()) if isinstance(v, wp.array)}
+
 
 def _make_solver(model: CrowdModel):
     cfg = model.physics_config
@@ -116,6 +140,79 @@ class CrowdSimulator:
             self.step_frame()
             if callback is not None:
                 callback(self)
+
+    # ------------------------------------------------------------------ checkpoints
+    def _persistent_arrays(self) -> dict[str, wp.array]:
+        """Every device array whose content carries over from one frame into the next, by a stable name.
+
+        Both state buffers are included, not only the current one: a substep that read what the other buffer
+        held would otherwise resume differently, and the second buffer costs as little as the first. The
+        collision pipeline's contacts are not: they are found again from ``state_0`` at the start of each frame.
+        """
+        arrays: dict[str, wp.array] = {}
+        for i, state in enumerate((self.state_0, self.state_1)):
+            arrays.update(_device_arrays(f"state_{i}/", state))
+            arrays.update(_device_arrays(f"state_{i}/physics/", state.physics))
+        arrays.update(_device_arrays("rise/", self.state_0.rise))
+        arrays.update(_device_arrays("control/", self.control))
+        arrays.update(_device_arrays("control/physics/", self.control.physics))
+        for name in _MODEL_WRITES:
+            arrays[f"model/{name}"] = getattr(self.model.physics, name)
+        # solver-owned arrays computed at construction and reused by every step (XPBD: effective inverse masses)
+        arrays.update(_device_arrays("solver/", self.solver))
+        mjw_data = getattr(self.solver, "mjw_data", None)
+        if mjw_data is not None and not getattr(self.solver, "use_mujoco_cpu", False):
+            for name in _MUJOCO_DATA:
+                value = getattr(mjw_data, name, None)
+                if isinstance(value, wp.array):
+                    arrays[f"solver/mjw_data/{name}"] = value
+        return arrays
+
+    def save_state(self) -> dict[str, np.ndarray]:
+        """Everything that determines the rest of the run, as host arrays by name; call between frames.
+
+        :meth:`load_state` on a simulator of the same model (built afresh from the same scene) continues the
+        run from here; on the CPU the continuation is bit-identical to never having stopped.
+        """
+        out = {k: np.array(v.numpy(), copy=True) for k, v in self._persistent_arrays().items()}
+        out["frame"] = np.array(self.frame, dtype=np.int64)
+        mj_data = getattr(self.solver, "mj_data", None)
+        if getattr(self.solver, "use_mujoco_cpu", False) and mj_data is not None:
+            import mujoco
+
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            buf = np.empty(mujoco.mj_stateSize(self.solver.mj_model, spec), dtype=np.float64)
+            mujoco.mj_getState(self.solver.mj_model, mj_data, buf, spec)
+            out["solver/mj_state"] = buf
+        if hasattr(self.solver, "_step"):  # MuJoCo's step counter (its data-sync interval)
+            out["solver/step"] = np.array(self.solver._step, dtype=np.int64)
+        return out
+
+    def load_state(self, saved: dict[str, np.ndarray]):
+        """Restores what :meth:`save_state` returned (into the existing device arrays, so a captured CUDA graph
+        stays valid). Raises ``ValueError`` if the arrays do not fit this simulator's model."""
+        arrays = self._persistent_arrays()
+        extra = {"frame", "solver/mj_state", "solver/step"}
+        missing = sorted(set(arrays) - set(saved))
+        unknown = sorted(set(saved) - set(arrays) - extra)
+        if missing or unknown:
+            raise ValueError(f"the checkpoint does not fit this simulator: missing {missing}, unexpected {unknown}")
+        for name, arr in arrays.items():
+            value = np.asarray(saved[name])
+            host = arr.numpy()
+            if value.shape != host.shape or value.dtype != host.dtype:
+                got, want = f"{value.dtype}{list(value.shape)}", f"{host.dtype}{list(host.shape)}"
+                raise ValueError(f"checkpoint array {name}: {got}, expected {want}")
+        for name, arr in arrays.items():
+            arr.assign(np.ascontiguousarray(saved[name]))
+        if "solver/mj_state" in saved:
+            import mujoco
+
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            mujoco.mj_setState(self.solver.mj_model, self.solver.mj_data, np.asarray(saved["solver/mj_state"]), spec)
+        if "solver/step" in saved:
+            self.solver._step = int(saved["solver/step"])
+        self.frame = int(saved["frame"])
 
     # ------------------------------------------------------------------ host readbacks (sync)
     def phases(self) -> np.ndarray:
