@@ -76,10 +76,12 @@ def build(
     start: str,
     spacing: float = 4.0,
     rise_params=None,
+    deterministic: bool = False,
     **spans,
 ):
     """The trials' crowd (separate worlds, on a grid ``spacing`` apart) and one record per trial."""
-    builder = cr.CrowdBuilder(cr.PhysicsConfig(shared_world=False), seed=seed, rise=True, rise_params=rise_params)
+    physics = cr.PhysicsConfig(shared_world=False, deterministic=deterministic)
+    builder = cr.CrowdBuilder(physics, seed=seed, rise=True, rise_params=rise_params)
     cols = max(1, int(math.ceil(math.sqrt(trials))))
     drawn = draw_trials(trials, seed, start, spans)
     for i, trial in enumerate(drawn):
@@ -157,6 +159,7 @@ def main():
         metavar="NAME|FILE",
         help="rise parameters: tuned (the packaged set, default), untuned, or a parameter file",
     )
+    ap.add_argument("--deterministic", action="store_true", help="PhysicsConfig.deterministic (bit-identical reruns)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.trials < 1:
@@ -180,7 +183,9 @@ def main():
         params = cr.load_rise_params(args.rise_params)
     except ValueError as e:
         ap.error(str(e))
-    model, records = build(args.trials, args.seed, args.device, args.start, rise_params=params, **spans)
+    model, records = build(
+        args.trials, args.seed, args.device, args.start, rise_params=params, deterministic=args.deterministic, **spans
+    )
     build_s = time.perf_counter() - t0
     sim = cr.CrowdSimulator(model)
     n = model.character_count
@@ -258,6 +263,7 @@ def main():
             args.seed,
             start=args.start,
             rise_params=args.rise_params,
+            deterministic=args.deterministic,
             **{key: list(span) for key, span in spans.items()},
         ),
         "trials": len(records),

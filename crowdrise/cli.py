@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -101,6 +102,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--usd-layout", choices=("skel", "rigid"), help="USD layout (default: the scene's)")
     run.add_argument("--no-preview", action="store_true", help="skip the preview rendering")
     run.add_argument("--no-usd", action="store_true", help="skip the USD export")
+    run.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="bit-identical reruns on the same GPU model (ordered contact and solver accumulation; slower)",
+    )
     run.add_argument(
         "--checkpoint-every",
         type=float,
@@ -343,6 +349,7 @@ def _resume_checkpoint(args):
         "--usd-layout": args.usd_layout,
         "--no-preview": args.no_preview or None,
         "--no-usd": args.no_usd or None,
+        "--deterministic": args.deterministic or None,
     }
     given = [k for k, v in own.items() if v is not None]
     if given:
@@ -358,6 +365,7 @@ def _resume_checkpoint(args):
     st = ckpt.settings
     for key in ("scene", "characters", "seconds", "seed", "solver", "usd_layout", "no_preview", "no_usd"):
         setattr(args, key, st[key])
+    args.deterministic = bool(st.get("deterministic", False))
     if args.device is not None and args.device != st["device"]:
         print(
             f"crowdrise: note: the run started on {st['device']}; continuing it on {args.device} gives results that "
@@ -398,6 +406,8 @@ def _cmd_run(args) -> int:
     # ---- every check before the long work
     ckpt = _resume_checkpoint(args) if args.resume is not None else None
     scene = _resume_scene(ckpt) if ckpt is not None else load_scene(args.scene or "plaza")
+    if args.deterministic:
+        scene = dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, deterministic=True))
     every = DEFAULT_CHECKPOINT_EVERY if args.checkpoint_every is None else args.checkpoint_every
     if not (math.isfinite(every) and every >= 0):
         raise CliError(f"--checkpoint-every {every:g}: expected a number of seconds >= 0 (0: no checkpoints)")
@@ -435,6 +445,7 @@ def _run_settings(args, device, every: float) -> dict:
         "usd_layout": args.usd_layout,
         "no_preview": bool(args.no_preview),
         "no_usd": bool(args.no_usd),
+        "deterministic": bool(args.deterministic),
         "device": str(device),
         "checkpoint_every": every,
     }

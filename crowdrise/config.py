@@ -32,6 +32,10 @@ class PhysicsConfig:
     rigid_contact_max: int = 0
     """Contact buffer size; 0 sizes it from the character count: 128 per character (a body lying on the ground
     touches it at up to 4 points per box)."""
+    deterministic: bool = False
+    """Bit-identical runs on the same GPU model: XPBD replaces its atomic accumulations with ordered gathers
+    (``warp.DeterministicMode.RUN_TO_RUN``) and the collision pipeline sorts its contacts. The CPU is deterministic
+    either way."""
 
     @property
     def dt(self) -> float:

@@ -39,7 +39,9 @@ def _device_arrays(prefix: str, obj) -> dict[str, wp.array]:
 def _make_solver(model: CrowdModel):
     cfg = model.physics_config
     if cfg.solver == "xpbd":
-        return newton.solvers.SolverXPBD(model.physics, iterations=cfg.iterations)
+        # deterministic: ordered per-body gathers instead of atomics (bit-identical reruns on one GPU model)
+        mode = wp.DeterministicMode.RUN_TO_RUN if cfg.deterministic else None
+        return newton.solvers.SolverXPBD(model.physics, iterations=cfg.iterations, deterministic=mode)
     if cfg.solver == "mujoco":
         cpu = not model.device.is_cuda
         if cpu and not cfg.shared_world and model.character_count > 1:
@@ -85,6 +87,7 @@ class CrowdSimulator:
                 broad_phase="sap",
                 rigid_contact_max=model.physics_config.rigid_contact_max or 128 * n,
                 shape_pairs_max=pairs_max,
+                deterministic=model.physics_config.deterministic,  # contacts sorted after the narrow phase
             )
             self.contacts = self.pipeline.contacts()
         self.frame = 0
