@@ -92,6 +92,23 @@ def test_save_load_step_is_bit_identical(scene_file, tmp_path, solver):
     assert a.state_0.phase.numpy().tolist() != [1, 1, 1]  # the blast did knock them over
 
 
+def test_state_1_is_rewritten_before_it_is_read(scene_file):
+    """At a frame boundary the first substep reads only state_0 and overwrites state_1: garbage in state_1 changes
+    nothing. (Checkpoints save both buffers anyway, at ~1.4 kB a character, so they stay exact if a kernel ever
+    reads the other buffer; this test then says that the step's data flow changed.)"""
+    scene = load_scene(scene_file)
+    sims = [CrowdSimulator(build_scene(scene, device="cpu")) for _ in range(2)]
+    for sim in sims:
+        for _ in range(20):
+            sim.step_frame()
+    saved = sims[1].save_state()
+    sims[1].load_state({k: np.full_like(v, 7) if k.startswith("state_1/") else v for k, v in saved.items()})
+    for sim in sims:
+        for _ in range(10):
+            sim.step_frame()
+    assert _states_equal(sims[0].save_state(), sims[1].save_state()) == []
+
+
 def _run_cli(log: Path, *args) -> subprocess.Popen:
     """``crowdrise run ARGS`` as a real process (its output in ``log``: a pipe nobody reads could fill up)."""
     with open(log, "wb") as f:
