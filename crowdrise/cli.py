@@ -380,9 +380,7 @@ def _resume_checkpoint(args):
 
 def _resume_scene(ckpt):
     """The scene of the run being resumed: its file (a copy of the file as it was when the run started if the file
-    is gone), checked against the run's."""
-    from .checkpoint import CheckpointError
-
+    is gone)."""
     name = ckpt.settings["scene"]
     text = ckpt.scene_text()
     if text is not None and not os.path.isfile(name):
@@ -395,10 +393,6 @@ def _resume_scene(ckpt):
         scene = parse_scene(tomllib.loads(text), file, Path(file).stem)
     else:
         scene = load_scene(name)
-    try:
-        ckpt.check_scene(scene)
-    except CheckpointError as e:
-        raise CliError(str(e)) from None
     return scene
 
 
@@ -408,6 +402,13 @@ def _cmd_run(args) -> int:
     scene = _resume_scene(ckpt) if ckpt is not None else load_scene(args.scene or "plaza")
     if args.deterministic:
         scene = dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, deterministic=True))
+    if ckpt is not None:  # the scene as the run was started: flags included
+        from .checkpoint import CheckpointError
+
+        try:
+            ckpt.check_scene(scene)
+        except CheckpointError as e:
+            raise CliError(str(e)) from None
     every = DEFAULT_CHECKPOINT_EVERY if args.checkpoint_every is None else args.checkpoint_every
     if not (math.isfinite(every) and every >= 0):
         raise CliError(f"--checkpoint-every {every:g}: expected a number of seconds >= 0 (0: no checkpoints)")

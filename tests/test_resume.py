@@ -1,6 +1,7 @@
 """Resumable runs: a checkpoint holds everything that determines the rest of a run, so a run killed with SIGKILL
 and resumed writes the same outputs, bit for bit on the CPU, as one that never stopped."""
 
+import dataclasses
 import json
 import shutil
 import signal
@@ -60,12 +61,15 @@ def _states_equal(a: dict, b: dict) -> list[str]:
 
 
 @pytest.mark.filterwarnings("ignore:Geom .* authored margin")
-@pytest.mark.parametrize("solver", ["xpbd", "mujoco"])
+@pytest.mark.parametrize("solver", ["xpbd", "xpbd-deterministic", "mujoco"])
 def test_save_load_step_is_bit_identical(scene_file, tmp_path, solver):
     """save_state → .npz → load_state into a simulator of a freshly built model → step equals never stopping."""
     if solver == "mujoco":
         pytest.importorskip("mujoco")
     scene = load_scene(scene_file)
+    if solver == "xpbd-deterministic":  # ordered accumulation and sorted contacts: other solver / pipeline buffers
+        solver = "xpbd"
+        scene = dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, deterministic=True))
     model_a = build_scene(scene, device="cpu", solver=solver)
     fp = model_fingerprint(model_a)
     a = CrowdSimulator(model_a)
@@ -213,12 +217,13 @@ def test_resume_after_sigkill_is_bit_identical(scene_file, tmp_path, capsys):
 
 
 def test_interrupt_checkpoints_and_resumes(scene_file, tmp_path, capsys):
-    """Ctrl-C (SIGINT) stops the run with partial outputs and a checkpoint at the frame it stopped at."""
+    """Ctrl-C (SIGINT) stops the run with partial outputs and a checkpoint at the frame it stopped at; the resume
+    keeps the run's flags (--deterministic here)."""
     ref = tmp_path / "uninterrupted"
-    assert main(["run", str(scene_file), "--out", str(ref), "--checkpoint-every", "0"]) == 0
+    assert main(["run", str(scene_file), "--out", str(ref), "--checkpoint-every", "0", "--deterministic"]) == 0
     run = tmp_path / "stopped"
     log = tmp_path / "stopped.log"
-    proc = _run_cli(log, scene_file, "--out", run, "--checkpoint-every", "1.0")
+    proc = _run_cli(log, scene_file, "--out", run, "--checkpoint-every", "1.0", "--deterministic")
     try:
         _wait_for_checkpoint(proc, run / "checkpoint" / "state.npz", min_frame=60)
         proc.send_signal(signal.SIGINT)
