@@ -33,9 +33,9 @@ class PhysicsConfig:
     """Contact buffer size; 0 sizes it from the character count: 128 per character (a body lying on the ground
     touches it at up to 4 points per box)."""
     deterministic: bool = False
-    """Bit-identical runs on the same GPU model: XPBD replaces its atomic accumulations with ordered gathers
-    (``warp.DeterministicMode.RUN_TO_RUN``) and the collision pipeline sorts its contacts. The CPU is deterministic
-    either way."""
+    """Ordered accumulation for reruns that match on a GPU: XPBD replaces its atomic accumulations with ordered
+    gathers (``warp.DeterministicMode.RUN_TO_RUN``) and the collision pipeline sorts its contacts. Results differ
+    from the default mode's (contacts in another order) and it is slower; the CPU is deterministic either way."""
 
     @property
     def dt(self) -> float:

@@ -1,6 +1,6 @@
 """Deterministic mode (``physics.deterministic``): two runs of the same crowd and seed give bit-identical states
 and metrics. On the CPU every run is deterministic; the mode's job is the GPU, where it replaces atomics with
-ordered accumulation (benchmarks/results/determinism_cuda.json holds the GPU check)."""
+ordered accumulation (its GPU run-to-run identity is not yet measured)."""
 
 from __future__ import annotations
 
