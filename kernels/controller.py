@@ -9,6 +9,7 @@ writes body forces or velocities: characters move only through their joint torqu
 from __future__ import annotations
 
 import math
+import weakref
 
 import warp as wp
 
@@ -179,6 +180,10 @@ def character_model(model) -> CharacterModel:
     return mdl
 
 
+_STRUCTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""The kernels' structs of each model, built on its first tick (a copy of a model gets its own)."""
+
+
 def update_characters(model, state_in, state_out, control):
     """Measures every character, advances its phase, runs the rise controller and applies its PD torques.
 
@@ -189,10 +194,10 @@ def update_characters(model, state_in, state_out, control):
         state_out: State written: time, phase, phase time, rest timer, CoM, tilt, support distance, metrics.
         control: Control written: joint torques, PD targets and drive torques.
     """
-    cache = model.__dict__.setdefault("_controller_structs", {})
-    key = id(model.rise_params)
-    if cache.get("key") != key:
-        cache.update(key=key, cfg=controller_config(model), mdl=character_model(model))
+    cache = _STRUCTS.get(model)
+    if cache is None or cache["params"] is not model.rise_params:
+        cache = {"params": model.rise_params, "cfg": controller_config(model), "mdl": character_model(model)}
+        _STRUCTS[model] = cache
     wp.launch(
         _update_characters,
         dim=model.character_count,
