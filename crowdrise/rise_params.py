@@ -305,18 +305,12 @@ class RiseParams(Mapping):
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> RiseParams:
-        """Reads a parameter file: a ``[rise_params]`` table of name = value (other tables, e.g. provenance,
-        are ignored)."""
-        path = os.fspath(path)
-        try:
-            with open(path, "rb") as f:
-                data = tomllib.load(f)
-        except (OSError, tomllib.TOMLDecodeError) as e:
-            raise ValueError(f"{path}: cannot read rise parameters: {e}") from e
-        table = data.get("rise_params")
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: no [rise_params] table")
-        return cls(table, source=f"{path}: [rise_params]")
+        """Reads a parameter file's ``[rise_params]`` table (see :meth:`RiseParamSet.from_toml`); a file whose
+        parameters depend on the body (``[slopes]``) is refused: load it with :func:`load_rise_params`."""
+        params = RiseParamSet.from_toml(path)
+        if params.slopes:
+            raise ValueError(f"{os.fspath(path)}: its parameters depend on the body ([slopes]): use load_rise_params")
+        return params.base
 
     def row(self) -> np.ndarray:
         """Values in column order, float32, shape (RISE_PARAMETER_COUNT,)."""
