@@ -78,8 +78,9 @@ class _StopRequest:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crowdrise",
-        description="Simulate crowds of physically simulated humanoids that fall (pushes, trips, blasts) and "
-        "settle, and export USD, preview images/video and per-character metrics.",
+        description="Simulate crowds of physically simulated humanoids that fall (pushes, trips, blasts), come to "
+        "rest and get back up with their own joint torques, and export USD, preview images/video and per-character "
+        "metrics.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
