@@ -41,8 +41,14 @@ DEFAULT_TUNED = (
     "lift_rate",
     "retry_backoff",
     "retry_flip_roll",
+    "roll_prep",
+    "roll_cross",
+    "roll_over",
+    "roll_bridge_knee",
 )
-"""Parameters ``crowdrise tune`` searches unless told otherwise."""
+"""Parameters ``crowdrise tune`` searches unless told otherwise: the push-up, tuck and lift constants that the
+shipped set tuned, the retries, and the roll from the back (supine starts are the weakest: about 38 % with the
+scenes' proportions, ``benchmarks/results/rise_fallen_proportions_cuda_s0.json``)."""
 
 SUCCESS_WINDOW = 10.0
 """A trial succeeds when it stands (the 2 s hold starts) within this long of coming to rest [s]."""
