@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_atomic
+
 __all__ = [
     "CHECKPOINT_DIR",
     "CheckpointError",
@@ -56,34 +58,8 @@ class CheckpointError(Exception):
 
 
 # ---------------------------------------------------------------------------------------------- atomic files
-def _fsync_dir(directory: Path):
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # not supported on this platform: the rename is still atomic
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _atomic_write(path: Path, write: Callable):
-    """Writes ``path`` through ``write(file)`` into a temporary file next to it, fsyncs it and moves it in place."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
 def _save_npz(path: Path, arrays: dict[str, np.ndarray]):
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
+    write_atomic(path, lambda f: np.savez(f, **arrays))
 
 
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
@@ -252,7 +228,7 @@ class RunCheckpoint:
             "model": model_fp,
             "poses": bool(poses),
         }
-        _atomic_write(directory / "run.json", lambda f: f.write((json.dumps(manifest, indent=1) + "\n").encode()))
+        write_atomic(directory / "run.json", lambda f: f.write((json.dumps(manifest, indent=1) + "\n").encode()))
         return cls(directory, manifest)
 
     @classmethod

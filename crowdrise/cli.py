@@ -700,13 +700,9 @@ def _profile(scene, model, device, frames: int, watch: _Stopwatch, prev, wall: f
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(json.dumps(data, indent=1) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
+    from .atomic import write_atomic
+
+    return write_atomic(path, (json.dumps(data, indent=1) + "\n").encode())
 
 
 def _index_list(indices, limit: int = 40) -> str:

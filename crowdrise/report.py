@@ -15,11 +15,11 @@ import io
 import json
 import math
 import os
-import uuid
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_atomic
 from .model import RisePhase, phase_group, phase_label
 
 __all__ = ["character_records", "summarize", "time_to_stand", "write_metrics"]
@@ -214,19 +214,6 @@ _RISE_GROUPS = (int(RisePhase.ROLLING), int(RisePhase.CRAWLING), int(RisePhase.L
 """Groups of the rise's phases 0, 1 and 2 (see :func:`~crowdrise.model.phase_group`)."""
 
 
-def _atomic_write_text(path: Path, text: str):
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def write_metrics(
     out_dir: str | os.PathLike,
     model,
@@ -254,11 +241,11 @@ def write_metrics(
     records = character_records(model, metrics, duration=summary_extra.get("duration"), final_phase=final_phase)
     summary = {**summarize(records), **summary_extra}
     json_path, csv_path = out / "metrics.json", out / "metrics.csv"
-    _atomic_write_text(json_path, json.dumps({"summary": summary, "characters": records}, indent=1) + "\n")
+    write_atomic(json_path, (json.dumps({"summary": summary, "characters": records}, indent=1) + "\n").encode())
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=RECORD_FIELDS, lineterminator="\n")
     writer.writeheader()
     for r in records:
         writer.writerow({k: "" if r[k] is None else r[k] for k in RECORD_FIELDS})
-    _atomic_write_text(csv_path, buf.getvalue())
+    write_atomic(csv_path, buf.getvalue().encode("utf-8"))
     return json_path, csv_path

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .atomic import write_atomic
 from .rise_params import _SPECS, FEATURE_NAMES, RiseParams, RiseParamSet
 
 __all__ = ["DEFAULT_TUNED", "TuneConfig", "evaluate", "tune"]
@@ -217,15 +218,6 @@ def _commit() -> str:
         return "unknown"
 
 
-def _write_atomic(path: str, data: bytes):
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def tune(cfg: TuneConfig, out: str, *, checkpoint: str | None = None, resume: bool = False, log=print) -> RiseParamSet:
     """Runs (or resumes) a search and writes the best parameter set to ``out`` (TOML with provenance).
 
@@ -277,7 +269,7 @@ def tune(cfg: TuneConfig, out: str, *, checkpoint: str | None = None, resume: bo
             state["best"] = (xs[k], results[k], g)
         state["generation"] = g + 1
         state["rng"] = optimizer._rng
-        _write_atomic(checkpoint, pickle.dumps(state))
+        write_atomic(checkpoint, pickle.dumps(state))
         log(
             f"tune.gen {g} best={row['best_score']:.4f} mean={row['mean_score']:.4f} "
             f"success={row['best_success']:.3f} tts={row['best_time_to_stand_s']:.2f}s "
@@ -309,5 +301,5 @@ def tune(cfg: TuneConfig, out: str, *, checkpoint: str | None = None, resume: bo
         "untuned_score": round(final[1]["score"], 4),
         "untuned_success_within_10s": round(final[1]["success"], 4),
     }
-    _write_atomic(out, chosen.to_toml().encode())
+    write_atomic(out, chosen.to_toml().encode())
     return chosen
