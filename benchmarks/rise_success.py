@@ -33,6 +33,7 @@ import warp as wp
 import crowdrise as cr
 from crowdrise.kernels.phases import on_feet
 from crowdrise.phases import STANDING_PHASES
+from crowdrise.provenance import source_commit
 from crowdrise.trials import PROPORTIONS, add_trial, draw_trials
 
 STEPS = ("none", "roll", "push_up", "tuck", "phase1", "phase2", "stood_up")
@@ -101,17 +102,6 @@ def result_header(benchmark: str, device, model, seconds: float, seed: int, **fi
         "seconds": seconds,
         "seed": seed,
     }
-
-
-def _commit() -> str:
-    """The checkout's commit (``unknown`` where git is not available, e.g. on the GPU machine)."""
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False)
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
 
 
 def print_phase_counts(sim: cr.CrowdSimulator):
@@ -287,7 +277,7 @@ def main():
             for k, step in enumerate(STEPS)
             if k > 0
         },
-        "commit": _commit(),
+        "commit": source_commit(),
         "build_s": build_s,
         "wall_s": wall,
         "records": records,

@@ -20,13 +20,13 @@ import math
 import os
 import pickle
 import platform
-import subprocess
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .atomic import write_atomic
+from .provenance import source_commit
 from .rise_params import _SPECS, FEATURE_NAMES, RiseParams, RiseParamSet
 
 __all__ = ["DEFAULT_TUNED", "TuneConfig", "evaluate", "tune"]
@@ -200,24 +200,6 @@ def evaluate(sets: list[RiseParamSet], cfg: TuneConfig, trial_seed: int, progres
     return out
 
 
-def _commit() -> str:
-    try:
-        here = os.path.dirname(os.path.abspath(__file__))
-        return (
-            subprocess.run(
-                ["git", "rev-parse", "--short", "HEAD"],
-                check=False,
-                cwd=here,
-                capture_output=True,
-                text=True,
-                timeout=10,
-            ).stdout.strip()
-            or "unknown"
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def tune(cfg: TuneConfig, out: str, *, checkpoint: str | None = None, resume: bool = False, log=print) -> RiseParamSet:
     """Runs (or resumes) a search and writes the best parameter set to ``out`` (TOML with provenance).
 
@@ -287,7 +269,7 @@ def tune(cfg: TuneConfig, out: str, *, checkpoint: str | None = None, resume: bo
 
     dev = wp.get_device(cfg.device)
     chosen.provenance = {
-        "commit": _commit(),
+        "commit": source_commit(),
         "device": dev.name if dev.is_cuda else f"cpu ({platform.processor() or platform.machine()})",
         "date": time.strftime("%Y-%m-%d"),
         "generations": cfg.generations,
