@@ -64,7 +64,10 @@ class Event:
 
 def _rise_params(value) -> RiseParams | RiseParamSet:
     """What the builder accepts as rise parameters, validated: a :class:`RiseParamSet` (body-dependent), a
-    :class:`RiseParams`, a mapping name → value, or a full row in column order."""
+    :class:`RiseParams`, a mapping name → value, a full row in column order, or a name or file for
+    :func:`load_rise_params` (``"tuned"``, ``"untuned"``, a path)."""
+    if isinstance(value, str):
+        return load_rise_params(value)
     if isinstance(value, (RiseParams, RiseParamSet)):
         return value
     if isinstance(value, Mapping):
@@ -100,9 +103,7 @@ class CrowdBuilder:
         self.detection = detection or DetectionConfig()
         self.style = style or RiseStyle()
         # the packaged tuned set unless told otherwise ("untuned", a file, a set or a mapping)
-        if rise_params is None or isinstance(rise_params, str):
-            rise_params = load_rise_params(rise_params)
-        self.rise_params = _rise_params(rise_params)
+        self.rise_params = _rise_params("tuned" if rise_params is None else rise_params)
         self.rise = bool(rise)
         if com_mapping not in ("hip_midpoint", "whole_body"):
             raise ValueError(f"com_mapping = {com_mapping!r}; allowed: 'hip_midpoint', 'whole_body'")
@@ -186,9 +187,7 @@ class CrowdBuilder:
             lying,
             tuple(sorted((pose or {}).items())),
             start_phase,
-            None if rise_params is None else _rise_params(
-                load_rise_params(rise_params) if isinstance(rise_params, str) else rise_params
-            ),
+            None if rise_params is None else _rise_params(rise_params),
         )
         self.characters.append(spec)
         return len(self.characters) - 1
